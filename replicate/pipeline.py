@@ -123,36 +123,25 @@ def ring_count(density: np.ndarray, r_m: np.ndarray, sphere_radius: float = 0.00
 
 
 def _simulate(scene, initial, t0, status):
-    """Relax then record, as :func:`sim.simulate` does; returns arrays, final state, steps."""
+    """Relax then record through :func:`sim.runloop.run_samples`; returns arrays, final state, steps."""
     from sim import Simulation
+    from sim.runloop import run_samples
 
     run = scene.run
     simulation = Simulation(scene, initial, t0=t0)
-    sps = run.steps_per_sample
     n_samples = run.record_samples
     t = np.empty(n_samples)
     shape = (n_samples, run.n, 3)
     pos, vel, omega = np.empty(shape), np.empty(shape), np.empty(shape)
-    total = run.relax_steps + max(n_samples - 1, 0) * sps
-    done, last = 0, 0.0
-    relax_steps = run.relax_steps
-    chunk = max(sps, 1)
-    while done < relax_steps:
-        k = min(chunk, relax_steps - done)
-        simulation.advance(k)
-        done += k
-        if status and time.monotonic() - last > 1.0:
-            last = time.monotonic()
+    last = [0.0]
+
+    def progress(done, total):
+        if status and time.monotonic() - last[0] > 1.0:
+            last[0] = time.monotonic()
             status(f"simulating {100 * done / max(total, 1):3.0f}%")
-    for sample in range(n_samples):
-        if sample > 0:
-            simulation.advance(sps)
-            done += sps
-        s = simulation.state
-        t[sample], pos[sample], vel[sample], omega[sample] = simulation.time, s.pos, s.vel, s.omega
-        if status and time.monotonic() - last > 1.0:
-            last = time.monotonic()
-            status(f"simulating {100 * done / max(total, 1):3.0f}%")
+
+    for k, (time_s, s) in enumerate(run_samples(simulation, progress)):
+        t[k], pos[k], vel[k], omega[k] = time_s, s.pos, s.vel, s.omega
     return t, pos, vel, omega, simulation.state, simulation.time, simulation.steps_done
 
 

@@ -63,8 +63,8 @@ def _variants_cost(variants: list[tuple[str, Scene]], initial: State, t0: float,
     for label, scene in variants:
         simulation = last[label]
         n = scene.run.n
-        pairs = float(simulation.n_pairs[0]) if scene.effects.pairs else 0.0
-        contacts = float(simulation.diag[2])
+        pairs = float(simulation.n_pairs) if scene.effects.pairs else 0.0
+        contacts = float(simulation.contacts)
         per_sphere = FLOPS_GEAR6_SPHERE if scene.run.integrator == "gear6" else FLOPS_VERLET_SPHERE
         on_bottom = n if scene.effects.bottom != "none" else 0
         flops = (pairs * FLOPS_PAIR_CHECKED + max(contacts - on_bottom, 0.0) * FLOPS_PAIR_CONTACT

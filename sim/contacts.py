@@ -1,7 +1,11 @@
 """Contact force laws (Scherer et al. 2000, Eqs. 2–4), one per function.
 
-Each law is a small numba function of scalars; the force kernel in
-:mod:`sim.forces` composes them. All quantities SI.
+Each law is a small function of scalars, compiled into whichever kernel
+calls it (``numba.extending.register_jitable``: plain Python when called
+from Python, inlined machine code inside a kernel). The kernel factories of
+:mod:`sim.forces` and :mod:`sim.impulses` compose them: a law is chosen by
+passing its function (see :class:`sim.laws.Laws`), never by a flag tested
+inside a loop. All quantities SI.
 """
 
 from __future__ import annotations
@@ -10,9 +14,28 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.extending import register_jitable
+
+#: Decorator of a law: compiled inline into the kernel that calls it.
+law = register_jitable(inline="always")
 
 
-@nb.njit(cache=True, inline="always")
+@law
+def hertz_clipped(overlap, approach_speed, youngs, gamma_n):
+    """Eq. (2) with the force never attractive: max(F_n, 0) (N); see :func:`hertz_normal_force`."""
+    f = math.sqrt(overlap) * (youngs * overlap - gamma_n * approach_speed)
+    if f < 0.0:
+        f = 0.0
+    return f
+
+
+@law
+def hertz_literal(overlap, approach_speed, youngs, gamma_n):
+    """Eq. (2) literally, slightly attractive near the end of a damped contact (N)."""
+    return math.sqrt(overlap) * (youngs * overlap - gamma_n * approach_speed)
+
+
+@law
 def hertz_normal_force(overlap, approach_speed, youngs, gamma_n, clip):
     """Magnitude of the normal force along n, Eq. (2).
 
@@ -27,23 +50,21 @@ def hertz_normal_force(overlap, approach_speed, youngs, gamma_n, clip):
     youngs, gamma_n : float
         Y (kg m^-1/2 s^-2) and γ_n (kg m^-1/2 s^-1).
     clip : bool
-        Compile-time constant at the call site. True: a contact never pulls
-        (F_n ≥ 0). False: Eq. (2) literally, slightly attractive near the end
-        of a damped contact.
+        True: a contact never pulls (F_n ≥ 0), :func:`hertz_clipped`.
+        False: Eq. (2) literally, :func:`hertz_literal`. The kernels call
+        one of those two directly (the scene's ``contact.normal_force``).
 
     Returns
     -------
     float
         F_n (N), positive = repulsive.
     """
-    root = math.sqrt(overlap)
-    f = root * (youngs * overlap - gamma_n * approach_speed)
-    if clip and f < 0.0:
-        f = 0.0
-    return f
+    if clip:
+        return hertz_clipped(overlap, approach_speed, youngs, gamma_n)
+    return hertz_literal(overlap, approach_speed, youngs, gamma_n)
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def coulomb_viscous_shear(sx, sy, sz, normal_magnitude, mu_s, gamma_s):
     """Shear force against the slip velocity, Eq. (3).
 
@@ -66,7 +87,7 @@ def coulomb_viscous_shear(sx, sy, sz, normal_magnitude, mu_s, gamma_s):
     return scale * sx, scale * sy, scale * sz
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def rolling_friction(vx, vy, vz, normal_magnitude, mu_r_over_radius, viscous_cap):
     """Rolling friction at the bottom, Eq. (4), a force at the centre.
 
@@ -87,6 +108,49 @@ def rolling_friction(vx, vy, vz, normal_magnitude, mu_r_over_radius, viscous_cap
     if viscous_cap * viscous_cap * speed2 <= magnitude * magnitude:
         return -viscous_cap * vx, -viscous_cap * vy, -viscous_cap * vz
     scale = -magnitude / math.sqrt(speed2)
+    return scale * vx, scale * vy, scale * vz
+
+
+@law
+def coulomb_viscous_impulse(sx, sy, sz, coefficient, cap):
+    """Tangential impulse of one step against the slip, Eq. (3) integrated exactly.
+
+    J = −c v_s, with |J| ≤ ``cap`` = μ_s |F_n| dt (Coulomb). ``coefficient``
+    c = (1 − exp(−γ_s k dt)) / k (kg) is the exact impulse of the viscous
+    branch over dt for a lone contact (see :mod:`sim.impulses`).
+
+    Returns
+    -------
+    (jx, jy, jz) : floats (N s)
+    """
+    jx = -coefficient * sx
+    jy = -coefficient * sy
+    jz = -coefficient * sz
+    j2 = jx * jx + jy * jy + jz * jz
+    if j2 > cap * cap:
+        scale = cap / math.sqrt(j2)
+        jx *= scale
+        jy *= scale
+        jz *= scale
+    return jx, jy, jz
+
+
+@law
+def rolling_impulse(vx, vy, vz, cap, mass):
+    """Rolling-friction impulse of one step, Eq. (4) integrated: it stops a sphere at most.
+
+    J = −v̂ min(``cap``, m |v|) with ``cap`` = μ_r |F_n| dt / r_p and v the
+    sphere's velocity along the bottom.
+
+    Returns
+    -------
+    (jx, jy, jz) : floats (N s)
+    """
+    speed2 = vx * vx + vy * vy + vz * vz
+    if speed2 == 0.0:
+        return 0.0, 0.0, 0.0
+    speed = math.sqrt(speed2)
+    scale = -min(cap, mass * speed) / speed
     return scale * vx, scale * vy, scale * vz
 
 

@@ -27,7 +27,8 @@ dt / r_p, m |v|), so it can stop a sphere but never reverse it.
 
 For Gear6 the impulse changes the velocity (r1) and spin (w0) only; the
 higher derivatives carry the smooth forces. The force and torque arrays of a
-step do not include these impulses (adding them as J/dt cost 10 % of a step). Friction is therefore integrated
+step do not include these impulses (adding them as J/dt cost 10 % of a step).
+Friction is therefore integrated
 to first order in dt, like any impulse scheme; the contact forces it acts
 with are not smooth either.
 """
@@ -35,115 +36,112 @@ with are not smooth either.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
+from typing import NamedTuple
 
-import numba as nb
-
-from sim.forces import (
-    BOTTOM_CONTACT,
-    P_DT,
-    P_IMPULSE_PAIR,
-    P_IMPULSE_WALL,
-    P_INERTIA,
-    P_MASS,
-    P_MU_S,
-    P_RADIUS,
-    P_ROLL,
-)
+from sim.contacts import law
+from sim.forces import slip_compliance
+from sim.laws import BOTTOM_CONTACT, Laws, relative_velocity
 
 
-@nb.njit(cache=True, inline="always")
-def apply_contact_impulses(vel, spin, contact_ij, contact_nf, n_recorded, p, SHEAR, ROLLING, SPIN):
-    """Apply the friction impulses of the recorded contacts, in place.
+class ImpulseParams(NamedTuple):
+    """The runtime numbers of the impulse pass (SI), derived once from a scene."""
 
-    Parameters
-    ----------
-    vel, spin : (N, 3) float arrays
-        Velocities (m/s) and spins (rad/s) at the end of the step; updated.
-    contact_ij, contact_nf, n_recorded
-        The contacts of :func:`sim.forces.compute_forces` (``RECORD``).
-    p : parameter array
-    SHEAR, ROLLING, SPIN : bool
-        Compile-time constants at the call site.
+    radius: float          # r_p (m)
+    mass: float            # m (kg)
+    inv_mass: float        # 1/m (1/kg)
+    inv_inertia: float     # 1/I (1/(kg m²))
+    impulse_pair: float    # (1 − exp(−γ_s k dt)) / k, sphere–sphere (kg): viscous impulse per slip
+    impulse_wall: float    # the same, sphere–boundary (kg)
+    shear_cap: float       # μ_s dt: the Coulomb cap per unit |F_n| (s)
+    rolling_cap: float     # μ_r dt / r_p: the rolling cap per unit |F_n| (s)
+
+
+def impulse_params(scene) -> ImpulseParams:
+    """The :class:`ImpulseParams` of a scene at its time step ``run.dt``."""
+    c, r, m = scene.contact, scene.geometry.sphere_radius, scene.mass
+    dt = scene.run.dt
+    k_pair, k_wall = slip_compliance(scene)
+    return ImpulseParams(
+        radius=r,
+        mass=m,
+        inv_mass=1.0 / m,
+        inv_inertia=1.0 / scene.inertia,
+        # the exact impulse of the viscous law over one step, per unit slip (kg)
+        impulse_pair=-math.expm1(-c.gamma_s * k_pair * dt) / k_pair,
+        impulse_wall=-math.expm1(-c.gamma_s * k_wall * dt) / k_wall,
+        shear_cap=c.mu_s * dt,
+        rolling_cap=c.mu_r / r * dt,
+    )
+
+
+@law
+def _off_impulse(a, b, c, d, e):
+    """Stands in for an impulse law that is off (its branch is compiled out)."""
+    return 0.0, 0.0, 0.0
+
+
+@lru_cache(maxsize=None)
+def make_impulse_pass(laws: Laws):
+    """The impulse pass of one :class:`sim.laws.Laws`.
+
+    Returns ``apply_impulses(vel, spin, prm, ws)``, inlined into the step
+    loops: velocities (m/s) and spins (rad/s), (N, 3), at the end of the
+    step, updated in place from the contacts the force kernel recorded in
+    ``ws``; ``prm`` an :class:`ImpulseParams`.
     """
-    r = p[P_RADIUS]
-    inv_m = 1.0 / p[P_MASS]
-    inv_i = 1.0 / p[P_INERTIA]
-    dt = p[P_DT]
-    mass = p[P_MASS]
-    for k in range(n_recorded[0]):
-        i = contact_ij[k, 0]
-        j = contact_ij[k, 1]
-        nx = contact_nf[k, 0]
-        ny = contact_nf[k, 1]
-        nz = contact_nf[k, 2]
-        fn = abs(contact_nf[k, 3])
-        if SHEAR:
-            ux = vel[i, 0]
-            uy = vel[i, 1]
-            uz = vel[i, 2]
-            wx = 0.0
-            wy = 0.0
-            wz = 0.0
-            if SPIN:
-                wx = spin[i, 0]
-                wy = spin[i, 1]
-                wz = spin[i, 2]
-            if j >= 0:
-                ux -= vel[j, 0]
-                uy -= vel[j, 1]
-                uz -= vel[j, 2]
-                if SPIN:
-                    wx += spin[j, 0]
-                    wy += spin[j, 1]
-                    wz += spin[j, 2]
-            un = ux * nx + uy * ny + uz * nz
-            # slip of the contact point: v_s = u − (u·n) n + r_p n × (ω_i + ω_j)
-            sx = ux - un * nx + r * (ny * wz - nz * wy)
-            sy = uy - un * ny + r * (nz * wx - nx * wz)
-            sz = uz - un * nz + r * (nx * wy - ny * wx)
-            slip2 = sx * sx + sy * sy + sz * sz
-            if slip2 > 0.0:
-                c = p[P_IMPULSE_PAIR] if j >= 0 else p[P_IMPULSE_WALL]
-                jx = -c * sx
-                jy = -c * sy
-                jz = -c * sz
-                cap = p[P_MU_S] * fn * dt
-                j2 = jx * jx + jy * jy + jz * jz
-                if j2 > cap * cap:
-                    scale = cap / math.sqrt(j2)
-                    jx *= scale
-                    jy *= scale
-                    jz *= scale
+    SHEAR = laws.shear_impulse is not None
+    shear = laws.shear_impulse or _off_impulse
+    ROLLING = laws.rolling_impulse is not None
+    rolling = laws.rolling_impulse or _off_impulse
+    slip = laws.slip
+    SPIN = laws.spin
+
+    @law
+    def apply_impulses(vel, spin, prm, ws):
+        r = prm.radius
+        inv_m = prm.inv_mass
+        inv_i = prm.inv_inertia
+        contact_ij = ws.contact_ij
+        contact_nf = ws.contact_nf
+        for k in range(ws.n_recorded[0]):
+            i = contact_ij[k, 0]
+            j = contact_ij[k, 1]
+            nx = contact_nf[k, 0]
+            ny = contact_nf[k, 1]
+            nz = contact_nf[k, 2]
+            fn = abs(contact_nf[k, 3])
+            if SHEAR:
+                ux, uy, uz = relative_velocity(vel, i, j)
+                un = ux * nx + uy * ny + uz * nz
+                sx, sy, sz = slip(spin, i, j, nx, ny, nz, ux, uy, uz, un, r)
+                c = prm.impulse_pair if j >= 0 else prm.impulse_wall
+                jx, jy, jz = shear(sx, sy, sz, c, prm.shear_cap * fn)
                 vel[i, 0] += jx * inv_m
                 vel[i, 1] += jy * inv_m
                 vel[i, 2] += jz * inv_m
-                # angular impulse (−r_p n) × J, the same on both spheres
-                qx = -r * (ny * jz - nz * jy)
-                qy = -r * (nz * jx - nx * jz)
-                qz = -r * (nx * jy - ny * jx)
-                if SPIN:
-                    spin[i, 0] += qx * inv_i
-                    spin[i, 1] += qy * inv_i
-                    spin[i, 2] += qz * inv_i
                 if j >= 0:
                     vel[j, 0] -= jx * inv_m
                     vel[j, 1] -= jy * inv_m
                     vel[j, 2] -= jz * inv_m
-                    if SPIN:
+                if SPIN:
+                    # angular impulse (−r_p n) × J, the same on both bodies
+                    qx = -r * (ny * jz - nz * jy)
+                    qy = -r * (nz * jx - nx * jz)
+                    qz = -r * (nx * jy - ny * jx)
+                    spin[i, 0] += qx * inv_i
+                    spin[i, 1] += qy * inv_i
+                    spin[i, 2] += qz * inv_i
+                    if j >= 0:
                         spin[j, 0] += qx * inv_i
                         spin[j, 1] += qy * inv_i
                         spin[j, 2] += qz * inv_i
-        if ROLLING and j == BOTTOM_CONTACT:
-            vn = vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz
-            tx = vel[i, 0] - vn * nx
-            ty = vel[i, 1] - vn * ny
-            tz = vel[i, 2] - vn * nz
-            speed2 = tx * tx + ty * ty + tz * tz
-            if speed2 > 0.0:
-                speed = math.sqrt(speed2)
-                # stop the sphere at most, never reverse it
-                magnitude = min(p[P_ROLL] * fn * dt, mass * speed)
-                scale = -magnitude / speed
-                vel[i, 0] += scale * tx * inv_m
-                vel[i, 1] += scale * ty * inv_m
-                vel[i, 2] += scale * tz * inv_m
+            if ROLLING and j == BOTTOM_CONTACT:
+                vn = vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz
+                jx, jy, jz = rolling(vel[i, 0] - vn * nx, vel[i, 1] - vn * ny, vel[i, 2] - vn * nz,
+                                     prm.rolling_cap * fn, prm.mass)
+                vel[i, 0] += jx * inv_m
+                vel[i, 1] += jy * inv_m
+                vel[i, 2] += jz * inv_m
+
+    return apply_impulses

@@ -2,7 +2,7 @@
 
 Both advance one state, held as two stacks of arrays ``x`` (K, N, 3) for
 the translation and ``w`` (K, N, 3) for the spin, and both evaluate the
-forces once per step through the same :func:`sim.forces.compute_forces`.
+forces once per step through the same kernel (:func:`sim.forces.make_force_kernel`).
 
 * ``verlet``: x = [position, velocity, acceleration], w = [spin, angular
   acceleration]. Kick–drift–kick; the forces at t + dt see the half-step
@@ -53,23 +53,21 @@ from __future__ import annotations
 import hashlib
 from functools import lru_cache
 from pathlib import Path
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from sim.forces import (
-    D_MAX_OVERLAP,
-    D_MAX_OVERLAP_SPHERE,
-    P_INERTIA,
-    P_MASS,
-    EffectFlags,
-    compute_forces,
-)
-from sim.impulses import apply_contact_impulses
+from sim.contacts import law
+from sim.forces import ForceParams, force_params, make_force_kernel
+from sim.impulses import ImpulseParams, impulse_params, make_impulse_pass
+from sim.laws import Laws
 from sim.neighbours import build_pairs_into
 from sim.scene import SLIP_RESPONSE_BOUND  # noqa: F401  (re-exported: the bounds derived here)
+from sim.workspace import D_MAX_OVERLAP, D_MAX_OVERLAP_SPHERE
 
 INTEGRATORS = ("gear6", "verlet")
+
 
 def _kernel_source_digest() -> int:
     """A number that changes whenever the source of any kernel module changes.
@@ -81,7 +79,8 @@ def _kernel_source_digest() -> int:
     """
     here = Path(__file__).parent
     digest = hashlib.sha256()
-    for name in ("contacts.py", "forces.py", "impulses.py", "neighbours.py", "integrators.py"):
+    for name in ("contacts.py", "laws.py", "forces.py", "impulses.py", "neighbours.py",
+                 "workspace.py", "integrators.py"):
         digest.update((here / name).read_bytes())
     return int(digest.hexdigest()[:15], 16)
 
@@ -112,43 +111,73 @@ STATUS_TEXT = {
 }
 
 
+class StepParams(NamedTuple):
+    """The runtime numbers of a step loop: the time step and the bundles of its parts."""
+
+    dt: float                 # the time step (s): its only home in the kernel
+    mass: float               # m (kg)
+    inertia: float            # I (kg m²)
+    cutoff: float             # neighbour-list cutoff 2 r_p + skin (m)
+    half_skin2: float         # (skin / 2)²: a rebuild once a sphere moved farther (m²)
+    forces: ForceParams
+    impulses: ImpulseParams
+
+
+def step_params(scene, skin: float) -> StepParams:
+    """The :class:`StepParams` of a scene with a neighbour-list skin (m)."""
+    return StepParams(
+        dt=scene.run.dt,
+        mass=scene.mass,
+        inertia=scene.inertia,
+        cutoff=2.0 * scene.geometry.sphere_radius + skin,
+        half_skin2=0.25 * skin * skin,
+        forces=force_params(scene),
+        impulses=impulse_params(scene),
+    )
+
+
 def state_size(integrator: str) -> tuple[int, int]:
     """Arrays in the translation and spin stacks of an integrator."""
     return (6, 6) if integrator == "gear6" else (3, 2)
 
 
-@nb.njit(cache=True, inline="always")
-def _refresh_pairs(pos, ref, half_skin2, cutoff, pair_i, pair_j, n_pairs, cells, status, step):
+@law
+def _refresh_pairs(pos, prm, ws, step):
     """Rebuild the pair list if some sphere moved more than half the skin.
 
-    Returns False, with ``status`` set, if the list is full. ``cells`` is the
-    cell list's work space (cell, order, start).
+    Returns False, with ``ws.status`` set, if the list is full.
     """
     n = pos.shape[0]
+    ref = ws.ref
     moved = 0.0
     for i in range(n):
         dx = pos[i, 0] - ref[i, 0]
         dy = pos[i, 1] - ref[i, 1]
         dz = pos[i, 2] - ref[i, 2]
         moved = max(moved, dx * dx + dy * dy + dz * dz)
-    if moved > half_skin2:
-        count = build_pairs_into(pos, cutoff, pair_i, pair_j, cells[0], cells[1], cells[2])
+    if moved > prm.half_skin2:
+        count = build_pairs_into(pos, prm.cutoff, ws.pair_i, ws.pair_j, ws.cell, ws.order,
+                                 ws.start)
         if count < 0:
-            status[0] = PAIR_LIST_FULL
-            status[1] = step
+            ws.status[0] = PAIR_LIST_FULL
+            ws.status[1] = step
             return False
-        n_pairs[0] = count
+        ws.n_pairs[0] = count
         ref[:, :] = pos
     return True
 
 
-@nb.njit(cache=True, inline="always")
-def _check(pos, vel, diag, limits, status, step):
-    """Record the first sign of numerical trouble; True if all is well."""
-    if diag[D_MAX_OVERLAP] > limits[0]:
+@law
+def _check(pos, vel, limits, ws, step):
+    """Record the first sign of numerical trouble in ``ws.status``; True if all is well.
+
+    ``limits`` = (largest overlap (m), largest speed (m/s)).
+    """
+    status = ws.status
+    if ws.diag[D_MAX_OVERLAP] > limits[0]:
         status[0] = OVERLAP_TOO_LARGE
         status[1] = step
-        status[2] = int(diag[D_MAX_OVERLAP_SPHERE])
+        status[2] = int(ws.diag[D_MAX_OVERLAP_SPHERE])
         return False
     vmax2 = limits[1] * limits[1]
     for i in range(pos.shape[0]):
@@ -167,7 +196,7 @@ def _check(pos, vel, diag, limits, status, step):
     return True
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def _gear_predict(z, m):
     """Taylor-expand Nordsieck's scaled derivatives z (6, m) by one step (Pascal's triangle)."""
     for j in range(m):
@@ -179,7 +208,7 @@ def _gear_predict(z, m):
         z[4, j] = z4 + 5.0 * z5
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def _gear_correct(z, rate, scale, order, m, k0, k1, k2, k3, k4, k5):
     """Correct the scaled derivatives z (6, m) towards the evaluated derivative.
 
@@ -196,30 +225,36 @@ def _gear_correct(z, rate, scale, order, m, k0, k1, k2, k3, k4, k5):
         z[5, j] += k5 * delta
 
 
-@lru_cache(maxsize=None)
-def make_advance(flags: EffectFlags, integrator: str):
-    """Compile the step loop of one integrator for one set of effects.
+@law
+def _no_impulses(vel, spin, prm, ws):
+    """Stands in for the impulse pass when friction is off or acts as a force."""
+    return
 
-    Returns ``advance(x, w, t, n_steps, dt, p, pair_i, pair_j, n_pairs, ref,
-    cutoff, skin, rng, force, torque, vbuf, diag, limits, status) -> t``, which
-    takes ``n_steps`` steps of size dt (s) from time t and returns the new
-    time. It stops early at the first instability, writing
-    ``status = (code, step, sphere)``; ``limits = (max overlap m, max speed m/s)``;
-    ``cells`` is the cell list's work space (see :mod:`sim.neighbours`).
+
+@lru_cache(maxsize=None)
+def make_advance(laws: Laws, integrator: str):
+    """Compile the step loop of one integrator for one :class:`sim.laws.Laws`.
+
+    Returns ``advance(x, w, t, n_steps, prm, ws, limits) -> t``: takes
+    ``n_steps`` steps of size ``prm.dt`` (a :class:`StepParams`) from time t
+    (s) and returns the new time; x, w are the integrator's stacks (see the
+    module docstring), ``ws`` the :class:`sim.workspace.Workspace`. It stops
+    early at the first instability, writing ``ws.status = (code, step,
+    sphere)``; ``limits = (max overlap m, max speed m/s)``.
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator = {integrator!r}: must be one of {INTEGRATORS}")
-    PAIRS, SHEAR, SPIN, WALL, BOTTOM, BOWL, ROUGH, ROLLING, GRAVITY, DRIVE, CLIP, RECORD = flags.as_args()
-    SHEAR_IMPULSE, ROLLING_IMPULSE, _ = flags.impulse_args()
-    IMPULSES = SHEAR_IMPULSE or ROLLING_IMPULSE
+    compute_forces = make_force_kernel(laws)
+    IMPULSES = laws.records_contacts
+    apply_impulses = make_impulse_pass(laws) if IMPULSES else _no_impulses
+    SPIN = laws.spin
+    PAIRS = laws.pairs
     SOURCE = KERNEL_SOURCE_DIGEST
 
     if integrator == "verlet":
 
         @nb.njit(cache=True, fastmath=STEP_FASTMATH)
-        def advance(x, w, t, n_steps, dt, p, pair_i, pair_j, n_pairs, ref, cutoff, skin, rng,
-                    force, torque, vbuf, diag, limits, status, contact_ij, contact_nf, n_recorded,
-                cells):
+        def advance(x, w, t, n_steps, prm, ws, limits):
             if SOURCE < 0:   # never true: ties the cached kernel to its sources
                 return t
             pos = x[0]
@@ -233,12 +268,12 @@ def make_advance(flags: EffectFlags, integrator: str):
             af = x[2].reshape(m)
             sf = spin.reshape(m)
             bf = w[1].reshape(m)
-            ff = force.reshape(m)
-            tf = torque.reshape(m)
+            ff = ws.force.reshape(m)
+            tf = ws.torque.reshape(m)
+            dt = prm.dt
             half = 0.5 * dt
-            inv_m = 1.0 / p[P_MASS]
-            inv_i = 1.0 / p[P_INERTIA]
-            half_skin2 = 0.25 * skin * skin
+            inv_m = 1.0 / prm.mass
+            inv_i = 1.0 / prm.inertia
             for step in range(n_steps):
                 for j in range(m):
                     vf[j] += half * af[j]
@@ -247,13 +282,9 @@ def make_advance(flags: EffectFlags, integrator: str):
                     for j in range(m):
                         sf[j] += half * bf[j]
                 t += dt
-                if PAIRS and not _refresh_pairs(pos, ref, half_skin2, cutoff, pair_i, pair_j,
-                                                n_pairs, cells, status, step):
+                if PAIRS and not _refresh_pairs(pos, prm, ws, step):
                     return t
-                compute_forces(pos, vel, spin, t, p, pair_i, pair_j, n_pairs[0], rng, force,
-                               torque, diag, contact_ij, contact_nf, n_recorded, PAIRS, SHEAR,
-                               SPIN, WALL, BOTTOM, BOWL, ROUGH, ROLLING, GRAVITY, DRIVE, CLIP,
-                               RECORD)
+                compute_forces(pos, vel, spin, t, prm.forces, ws)
                 for j in range(m):
                     af[j] = ff[j] * inv_m
                     vf[j] += half * af[j]
@@ -262,9 +293,8 @@ def make_advance(flags: EffectFlags, integrator: str):
                         bf[j] = tf[j] * inv_i
                         sf[j] += half * bf[j]
                 if IMPULSES:
-                    apply_contact_impulses(vel, spin, contact_ij, contact_nf, n_recorded, p,
-                                           SHEAR_IMPULSE, ROLLING_IMPULSE, SPIN)
-                if not _check(pos, vel, diag, limits, status, step):
+                    apply_impulses(vel, spin, prm.impulses, ws)
+                if not _check(pos, vel, limits, ws, step):
                     return t
             return t
 
@@ -274,26 +304,25 @@ def make_advance(flags: EffectFlags, integrator: str):
     D0, D1, D2, D3, D4, D5 = GEAR1_CORRECTOR
 
     @nb.njit(cache=True, fastmath=STEP_FASTMATH)
-    def advance(x, w, t, n_steps, dt, p, pair_i, pair_j, n_pairs, ref, cutoff, skin, rng,
-                force, torque, vbuf, diag, limits, status, contact_ij, contact_nf, n_recorded,
-                cells):
+    def advance(x, w, t, n_steps, prm, ws, limits):
         if SOURCE < 0:   # never true: ties the cached kernel to its sources
             return t
         n = x.shape[1]
+        dt = prm.dt
         inv_dt = 1.0 / dt
-        acc_scale = 0.5 * dt * dt / p[P_MASS]   # r2 = dt²/2 · F/m
-        alpha_scale = dt / p[P_INERTIA]        # w1 = dt · τ/I
-        half_skin2 = 0.25 * skin * skin
+        acc_scale = 0.5 * dt * dt / prm.mass   # r2 = dt²/2 · F/m
+        alpha_scale = dt / prm.inertia        # w1 = dt · τ/I
         pos = x[0]
         spin = w[0]
+        vel = ws.vel
         # flat views over the 3N components: the predictor and corrector are
         # element-wise, so LLVM vectorises these loops
         m = 3 * n
         xf = x.reshape(6, m)
         wf = w.reshape(6, m)
-        vf = vbuf.reshape(m)
-        ff = force.reshape(m)
-        tf = torque.reshape(m)
+        vf = vel.reshape(m)
+        ff = ws.force.reshape(m)
+        tf = ws.torque.reshape(m)
         for step in range(n_steps):
             _gear_predict(xf, m)
             for j in range(m):
@@ -301,12 +330,9 @@ def make_advance(flags: EffectFlags, integrator: str):
             if SPIN:
                 _gear_predict(wf, m)
             t += dt
-            if PAIRS and not _refresh_pairs(pos, ref, half_skin2, cutoff, pair_i, pair_j,
-                                            n_pairs, cells, status, step):
+            if PAIRS and not _refresh_pairs(pos, prm, ws, step):
                 return t
-            compute_forces(pos, vbuf, spin, t, p, pair_i, pair_j, n_pairs[0], rng, force,
-                           torque, diag, contact_ij, contact_nf, n_recorded, PAIRS, SHEAR, SPIN,
-                           WALL, BOTTOM, BOWL, ROUGH, ROLLING, GRAVITY, DRIVE, CLIP, RECORD)
+            compute_forces(pos, vel, spin, t, prm.forces, ws)
             _gear_correct(xf, ff, acc_scale, 2, m, C0, C1, C2, C3, C4, C5)
             if SPIN:
                 _gear_correct(wf, tf, alpha_scale, 1, m, D0, D1, D2, D3, D4, D5)
@@ -314,11 +340,10 @@ def make_advance(flags: EffectFlags, integrator: str):
                 vf[j] = xf[1, j] * inv_dt
             if IMPULSES:
                 # friction acts on the corrected velocity (r1) and spin (w0) only
-                apply_contact_impulses(vbuf, spin, contact_ij, contact_nf, n_recorded, p,
-                                       SHEAR_IMPULSE, ROLLING_IMPULSE, SPIN)
+                apply_impulses(vel, spin, prm.impulses, ws)
                 for j in range(m):
                     xf[1, j] = vf[j] * dt
-            if not _check(pos, vbuf, diag, limits, status, step):
+            if not _check(pos, vel, limits, ws, step):
                 return t
         return t
 
@@ -326,18 +351,16 @@ def make_advance(flags: EffectFlags, integrator: str):
 
 
 @lru_cache(maxsize=None)
-def make_force_evaluator(flags: EffectFlags):
-    """Compile a one-shot force evaluation (initial accelerations, diagnostics)."""
-    PAIRS, SHEAR, SPIN, WALL, BOTTOM, BOWL, ROUGH, ROLLING, GRAVITY, DRIVE, CLIP, RECORD = flags.as_args()
+def make_force_evaluator(laws: Laws):
+    """Compile a one-shot force evaluation ``evaluate(pos, vel, spin, t, prm, ws)``
+    (initial accelerations, diagnostics); ``prm`` a :class:`StepParams`."""
+    compute_forces = make_force_kernel(laws)
     SOURCE = KERNEL_SOURCE_DIGEST
 
     @nb.njit(cache=True)
-    def evaluate(pos, vel, spin, t, p, pair_i, pair_j, n_pairs, rng, force, torque, diag,
-                 contact_ij, contact_nf, n_recorded):
+    def evaluate(pos, vel, spin, t, prm, ws):
         if SOURCE < 0:   # never true: ties the cached kernel to its sources
             return
-        compute_forces(pos, vel, spin, t, p, pair_i, pair_j, n_pairs, rng, force, torque, diag,
-                       contact_ij, contact_nf, n_recorded, PAIRS, SHEAR, SPIN, WALL, BOTTOM, BOWL,
-                       ROUGH, ROLLING, GRAVITY, DRIVE, CLIP, RECORD)
+        compute_forces(pos, vel, spin, t, prm.forces, ws)
 
     return evaluate

@@ -13,42 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.contacts import implicit_viscous_coefficient, seed_state
-from sim.forces import (
-    N_DIAG,
-    N_PARAMS,
-    P_BOWL,
-    P_DISH_RADIUS,
-    P_DRIVE_ACC,
-    P_GAMMA_N,
-    P_GAMMA_PAIR,
-    P_GAMMA_WALL,
-    P_GX,
-    P_GY,
-    P_GZ,
-    P_DT,
-    P_IMPULSE_PAIR,
-    P_IMPULSE_WALL,
-    P_INERTIA,
-    P_MASS,
-    P_MU_S,
-    P_OMEGA,
-    P_RADIUS,
-    P_ROLL,
-    P_ROLL_CAP,
-    P_ROUGHNESS,
-    P_YOUNGS,
-    EffectFlags,
-)
-from sim.integrators import (
-    OK,
-    STATUS_TEXT,
-    make_advance,
-    make_force_evaluator,
-    state_size,
-)
-from sim.neighbours import PAIRS_PER_SPHERE, build_pairs_into, cell_capacity
+from sim.integrators import OK, STATUS_TEXT, make_advance, make_force_evaluator, state_size, step_params
+from sim.laws import Laws
+from sim.neighbours import build_pairs_into
 from sim.scene import Scene, SceneError
+from sim.workspace import D_MAX_OVERLAP, make_workspace
 
 #: The neighbour-list skin as a fraction of the sphere radius.
 SKIN_FRACTION = 0.2
@@ -147,43 +116,6 @@ def load_state(path: str | Path) -> tuple[State, float]:
     raise ValueError(f"{path}: an initial state must be .h5, .csv or .npz, not {suffix or 'no suffix'!r}")
 
 
-def parameters(scene: Scene) -> np.ndarray:
-    """The runtime parameter array of the force kernel, derived once from a scene."""
-    g, c, d, e = scene.geometry, scene.contact, scene.drive, scene.effects
-    r, m, inertia = g.sphere_radius, scene.mass, scene.inertia
-    p = np.zeros(N_PARAMS)
-    p[P_RADIUS] = r
-    p[P_MASS] = m
-    p[P_INERTIA] = inertia
-    p[P_YOUNGS] = c.youngs
-    p[P_GAMMA_N] = c.gamma_n
-    p[P_MU_S] = c.mu_s
-    # How much a unit tangential impulse changes the slip: Σ 1/m + r_p² Σ 1/I.
-    spin_part = r * r / inertia if e.spin else 0.0
-    k_pair = 2.0 * (1.0 / m + spin_part)
-    k_wall = 1.0 / m + spin_part
-    h = c.slip_response_time if c.shear_treatment == "implicit" else 0.0
-    p[P_GAMMA_PAIR] = implicit_viscous_coefficient(c.gamma_s, k_pair, h)
-    p[P_GAMMA_WALL] = implicit_viscous_coefficient(c.gamma_s, k_wall, h)
-    p[P_ROLL] = c.mu_r / r
-    p[P_ROLL_CAP] = m / h if h > 0 else math.inf
-    p[P_ROUGHNESS] = c.roughness
-    p[P_BOWL] = g.bowl_coefficient if e.bottom == "parabolic" else 0.0
-    p[P_DISH_RADIUS] = g.dish_radius
-    p[P_DRIVE_ACC] = d.amplitude * scene.omega_drive**2
-    p[P_OMEGA] = scene.omega_drive
-    tilt = math.radians(g.tilt_deg)
-    p[P_GX] = d.gravity * math.sin(tilt)
-    p[P_GY] = 0.0
-    p[P_GZ] = -d.gravity * math.cos(tilt)
-    # the exact impulse of the viscous law over one step, per unit slip (kg)
-    dt = scene.run.dt
-    p[P_IMPULSE_PAIR] = -math.expm1(-c.gamma_s * k_pair * dt) / k_pair
-    p[P_IMPULSE_WALL] = -math.expm1(-c.gamma_s * k_wall * dt) / k_wall
-    p[P_DT] = dt
-    return p
-
-
 def resting_height(scene: Scene, xy: np.ndarray) -> np.ndarray:
     """z (m) of spheres resting at xy on the bottom: h(ρ) + r_p − (m g / Y)^(2/3)."""
     g = scene.geometry
@@ -228,56 +160,63 @@ class Simulation:
         if initial.n != scene.run.n:
             raise SceneError(f"run.n = {scene.run.n} but the initial state has {initial.n} spheres")
         self.scene = scene
-        self.flags = EffectFlags.from_scene(scene)
+        self.laws = Laws.from_scene(scene)
         self.integrator = scene.run.integrator
-        self.dt = scene.run.dt
-        self.params = parameters(scene)
         self.time = float(t0)
         self.steps_done = 0
         n = initial.n
         r = scene.geometry.sphere_radius
         self.skin = SKIN_FRACTION * r
-        self.cutoff = 2.0 * r + self.skin
+        self.params = step_params(scene, self.skin)
         self.limits = np.array([MAX_OVERLAP_FRACTION * r, MAX_SPEED])
-        self.rng = seed_state(scene.run.seed)
-        self.pair_i = np.zeros(PAIRS_PER_SPHERE * n + 16, dtype=np.int64)
-        self.pair_j = np.zeros_like(self.pair_i)
-        self.n_pairs = np.zeros(1, dtype=np.int64)
-        # the cell list's work space (cell, order, start), allocated once
-        self.cells = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64),
-                      np.zeros(cell_capacity(n) + 1, dtype=np.int64))
-        self.ref = initial.pos.copy()
-        self.force = np.zeros((n, 3))
-        self.torque = np.zeros((n, 3))
-        self.vbuf = np.zeros((n, 3))
-        self.diag = np.zeros(N_DIAG)
-        self.status = np.zeros(3, dtype=np.int64)
-        self.contact_ij = np.zeros((len(self.pair_i) + 2 * n, 2), dtype=np.int64)
-        self.contact_nf = np.zeros((len(self.pair_i) + 2 * n, 4))
-        self.n_recorded = np.zeros(1, dtype=np.int64)
+        self.work = make_workspace(n, scene.run.seed)
         kx, kw = state_size(self.integrator)
         self.x = np.zeros((kx, n, 3))
         self.w = np.zeros((kw, n, 3))
-        self._advance = make_advance(self.flags, self.integrator)
-        self._evaluate = make_force_evaluator(self.flags)
+        self._advance = make_advance(self.laws, self.integrator)
+        self._evaluate = make_force_evaluator(self.laws)
         self._load(initial)
+
+    @property
+    def dt(self) -> float:
+        """The time step (s)."""
+        return self.params.dt
+
+    @property
+    def force(self) -> np.ndarray:
+        """Forces (N, 3), N, of the last evaluation (friction impulses not included)."""
+        return self.work.force
+
+    @property
+    def torque(self) -> np.ndarray:
+        """Torques (N, 3), N m, of the last evaluation (friction impulses not included)."""
+        return self.work.torque
+
+    @property
+    def n_pairs(self) -> int:
+        """Pairs in the neighbour list."""
+        return int(self.work.n_pairs[0])
+
+    @property
+    def contacts(self) -> int:
+        """Contacts (pairs and boundaries) at the last force evaluation."""
+        return int(self.work.diag[2])
 
     def _load(self, state: State) -> None:
         """Set the integrator's stacks from a state, with the accelerations it implies."""
-        self.ref[:] = state.pos
-        count = (build_pairs_into(np.ascontiguousarray(state.pos), self.cutoff, self.pair_i,
-                                  self.pair_j, *self.cells) if self.flags.pairs else 0)
+        ws = self.work
+        ws.ref[:] = state.pos
+        pos = np.ascontiguousarray(state.pos)
+        count = (build_pairs_into(pos, self.params.cutoff, ws.pair_i, ws.pair_j, ws.cell,
+                                  ws.order, ws.start) if self.laws.pairs else 0)
         if count < 0:
             raise SceneError("the initial state has more close pairs than a monolayer allows")
-        self.n_pairs[0] = count
-        pos = np.ascontiguousarray(state.pos)
+        ws.n_pairs[0] = count
         vel = np.ascontiguousarray(state.vel)
-        omega = np.ascontiguousarray(state.omega) if self.flags.spin else np.zeros_like(pos)
-        self._evaluate(pos, vel, omega, self.time, self.params, self.pair_i, self.pair_j,
-                       self.n_pairs[0], self.rng, self.force, self.torque, self.diag,
-                       self.contact_ij, self.contact_nf, self.n_recorded)
-        acc = self.force / self.scene.mass
-        alpha = self.torque / self.scene.inertia if self.flags.spin else np.zeros_like(pos)
+        omega = np.ascontiguousarray(state.omega) if self.laws.spin else np.zeros_like(pos)
+        self._evaluate(pos, vel, omega, self.time, self.params, ws)
+        acc = ws.force / self.scene.mass
+        alpha = ws.torque / self.scene.inertia if self.laws.spin else np.zeros_like(pos)
         self.x[:] = 0.0
         self.w[:] = 0.0
         dt = self.dt
@@ -298,22 +237,17 @@ class Simulation:
     @property
     def max_overlap(self) -> float:
         """Largest overlap (m) at the last force evaluation."""
-        return float(self.diag[0])
+        return float(self.work.diag[D_MAX_OVERLAP])
 
     def advance(self, n_steps: int) -> None:
         """Take ``n_steps`` time steps; raise :class:`InstabilityError` on trouble."""
-        self.time = self._advance(
-            self.x, self.w, self.time, int(n_steps), self.dt, self.params, self.pair_i,
-            self.pair_j, self.n_pairs, self.ref, self.cutoff, self.skin, self.rng, self.force,
-            self.torque, self.vbuf, self.diag, self.limits, self.status, self.contact_ij,
-            self.contact_nf, self.n_recorded, self.cells,
-        )
-        if self.status[0] != OK:
-            step = self.steps_done + int(self.status[1]) + 1
+        status = self.work.status
+        self.time = self._advance(self.x, self.w, self.time, int(n_steps), self.params, self.work,
+                                  self.limits)
+        if status[0] != OK:
+            step = self.steps_done + int(status[1]) + 1
             self.steps_done = step
-            raise InstabilityError(
-                STATUS_TEXT[int(self.status[0])], step, self.time, int(self.status[2])
-            )
+            raise InstabilityError(STATUS_TEXT[int(status[0])], step, self.time, int(status[2]))
         self.steps_done += int(n_steps)
 
 
@@ -362,47 +296,37 @@ def simulate(
     """
     from tqdm.auto import tqdm
 
+    from sim.runloop import run_samples
     from sim.trajectory import Trajectory, TrajectoryWriter, load_trajectory
 
     run = scene.run
     simulation = Simulation(scene, initial, t0=t0)
-    sps = run.steps_per_sample
-    samples = run.record_samples
     version = _software_version()
     scene_toml = scene.to_toml()
     omega_d = scene.omega_drive
     writer = TrajectoryWriter(out, scene.run.n, scene_toml=scene_toml, version=version) if out else None
     memory: list[tuple] = []
-
-    def record() -> None:
-        s = simulation.state
-        phase = math.fmod(omega_d * simulation.time, 2.0 * math.pi)
-        if writer is not None:
-            writer.append(simulation.time, s.pos, s.vel, s.omega, phase)
-        else:
-            memory.append((simulation.time, s.pos, s.vel, s.omega, phase))
-
+    total_steps = run.relax_steps + max(run.record_samples - 1, 0) * run.steps_per_sample
     bar = tqdm(
-        total=round(run.relax + run.record, 6), unit="s", unit_scale=False, disable=not progress,
+        total=round(total_steps * run.dt, 6), unit="s", unit_scale=False, disable=not progress,
         desc=f"N={run.n} {run.integrator}", bar_format=(
             "{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} sim s "
             "[{elapsed}<{remaining}, {rate_fmt}]"
         ),
     )
+    shown = [0]
+
+    def show(done: int, total: int) -> None:
+        bar.update((done - shown[0]) * run.dt)
+        shown[0] = done
+
     try:
-        relax_steps = run.relax_steps
-        chunk = max(sps, 1)
-        done = 0
-        while done < relax_steps:
-            k = min(chunk, relax_steps - done)
-            simulation.advance(k)
-            done += k
-            bar.update(k * run.dt)
-        for sample in range(samples):
-            if sample > 0:
-                simulation.advance(sps)
-                bar.update(run.sample_interval)
-            record()
+        for time_s, s in run_samples(simulation, show):
+            phase = math.fmod(omega_d * time_s, 2.0 * math.pi)
+            if writer is not None:
+                writer.append(time_s, s.pos, s.vel, s.omega, phase)
+            else:
+                memory.append((time_s, s.pos, s.vel, s.omega, phase))
     except InstabilityError as exc:
         bar.close()
         if writer is not None:

@@ -13,10 +13,25 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def parse_integrators(text: str) -> list[str]:
+    """'both' → ['gear6', 'verlet']; otherwise a comma-separated list of gear6 and verlet."""
+    integrators = []
+    for item in (s.strip() for s in text.split(",") if s.strip()):
+        for name in (("gear6", "verlet") if item == "both" else (item,)):
+            if name not in ("gear6", "verlet"):
+                raise ValueError(f"--integrator = {text!r}: {item!r} must be gear6, verlet or both")
+            if name not in integrators:
+                integrators.append(name)
+    if not integrators:
+        raise ValueError(f"--integrator = {text!r}: give gear6, verlet or both")
+    return integrators
+
+
 def add_parser(bench) -> None:
     parser = bench.add_parser("sim", help="cost per step of the DEM kernel")
     parser.add_argument("--n", default="1,10,40,78", help="sphere counts (default 1,10,40,78)")
-    parser.add_argument("--integrator", default="gear6,verlet", help="gear6, verlet or both")
+    parser.add_argument("--integrator", default="both",
+                        help="gear6, verlet, both, or a comma-separated list (default both)")
     parser.add_argument("--steps", type=int, default=20_000, help="timed steps per case")
     parser.add_argument("--effects", action="store_true",
                         help="also time each effect switched off, and the other friction "
@@ -43,10 +58,7 @@ def run(args) -> int:
     from sim.bench import effect_costs, step_cost
 
     ns = _int_list(args.n)
-    integrators = [s for s in args.integrator.split(",") if s]
-    for integrator in integrators:
-        if integrator not in ("gear6", "verlet"):
-            raise ValueError(f"--integrator = {integrator!r}: must be gear6, verlet or both")
+    integrators = parse_integrators(args.integrator)
     if args.steps < 1:
         raise ValueError(f"--steps = {args.steps}: must be >= 1")
     for n in ns:

@@ -1,0 +1,152 @@
+"""What a kernel computes: one function per role, chosen from the scene.
+
+:class:`Laws` is the compile-time composition of the force kernel
+(:func:`sim.forces.make_force_kernel`), the impulse pass
+(:func:`sim.impulses.make_impulse_pass`) and the step loops
+(:func:`sim.integrators.make_advance`). Each field is the function that plays
+a role (the normal law, the tangential law as a force or as an impulse, the
+rolling law, the shape of the bottom, …) or ``None`` when the role is off;
+the factories close over these functions, so a law is chosen by picking a
+function and a role that is off is not in the machine code.
+
+The kinematics every contact shares (its relative velocity and the slip of
+its contact point) are here too, written once for pairs and boundaries
+alike: ``j >= 0`` is a second sphere, ``j < 0`` a boundary at rest
+(:data:`BOTTOM_CONTACT`, :data:`WALL_CONTACT`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from sim.contacts import (
+    coulomb_viscous_impulse,
+    coulomb_viscous_shear,
+    hertz_clipped,
+    hertz_literal,
+    law,
+    rolling_friction,
+    rolling_impulse,
+)
+
+#: Boundary codes in a contact's j (a sphere–boundary contact).
+BOTTOM_CONTACT = -1
+WALL_CONTACT = -2
+
+
+@law
+def relative_velocity(vel, i, j):
+    """u = v_i − v_j (m/s); v_i for a boundary at rest (j < 0)."""
+    if j >= 0:
+        return vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2]
+    return vel[i, 0], vel[i, 1], vel[i, 2]
+
+
+@law
+def slip_with_spin(spin, i, j, nx, ny, nz, ux, uy, uz, un, radius):
+    """Slip of the contact point: v_s = u − (u·n) n + r_p n × (ω_i + ω_j) (m/s).
+
+    n points from j to i; a boundary (j < 0) does not spin.
+    """
+    wx = spin[i, 0]
+    wy = spin[i, 1]
+    wz = spin[i, 2]
+    if j >= 0:
+        wx += spin[j, 0]
+        wy += spin[j, 1]
+        wz += spin[j, 2]
+    return (ux - un * nx + radius * (ny * wz - nz * wy),
+            uy - un * ny + radius * (nz * wx - nx * wz),
+            uz - un * nz + radius * (nx * wy - ny * wx))
+
+
+@law
+def slip_without_spin(spin, i, j, nx, ny, nz, ux, uy, uz, un, radius):
+    """Slip without spins (``effects.spin`` off): the tangential relative velocity (m/s)."""
+    return ux - un * nx, uy - un * ny, uz - un * nz
+
+
+@law
+def bowl_surface(x, y, z, height, bowl):
+    """Normal and distance of a centre from the bottom z = a ρ² + q.
+
+    Unit normal of z = a ρ² and the distance to the surface along it, exact to
+    O(slope²) (slope ≤ 2aR ≤ :data:`sim.scene.MAX_BOWL_SLOPE`):
+    1/√(1 + s²) ≈ 1 − s²/2 errs by 3s⁴/8. Returns (n_x, n_y, n_z, gap) (1, m).
+    """
+    inv = 1.0 - 2.0 * bowl * bowl * (x * x + y * y)
+    return (-2.0 * bowl * x * inv, -2.0 * bowl * y * inv, inv,
+            (z - bowl * (x * x + y * y) - height) * inv)
+
+
+@law
+def flat_surface(x, y, z, height, bowl):
+    """Normal and distance of a centre from the flat bottom z = q."""
+    return 0.0, 0.0, 1.0, z - height
+
+
+@dataclass(frozen=True)
+class Laws:
+    """The compile-time choices of a kernel: a function per role, ``None`` when off.
+
+    Hashable: one compiled kernel per distinct choice.
+
+    Attributes
+    ----------
+    normal : function
+        F_n(ξ, u·n, Y, γ_n): :func:`sim.contacts.hertz_clipped` or
+        :func:`sim.contacts.hertz_literal`.
+    shear_force, rolling_force : function or None
+        Friction as forces of the integrator (``contact.shear_treatment``
+        "explicit" or "implicit"; the two differ only in the viscous
+        coefficient, see :func:`sim.forces.force_params`).
+    shear_impulse, rolling_impulse : function or None
+        Friction as impulses after each step (the default, :mod:`sim.impulses`).
+    slip : function
+        :func:`slip_with_spin` or :func:`slip_without_spin`.
+    bottom : function or None
+        :func:`bowl_surface`, :func:`flat_surface` or no bottom.
+    spin, pairs, wall, roughness, gravity, drive : bool
+        Whether spins are integrated, sphere pairs interact, the wall, the
+        bottom's roughness, gravity and the drive's inertial force act.
+    """
+
+    normal: Callable = hertz_clipped
+    shear_force: Callable | None = None
+    rolling_force: Callable | None = None
+    shear_impulse: Callable | None = coulomb_viscous_impulse
+    rolling_impulse: Callable | None = rolling_impulse
+    slip: Callable = slip_with_spin
+    bottom: Callable | None = bowl_surface
+    spin: bool = True
+    pairs: bool = True
+    wall: bool = True
+    roughness: bool = True
+    gravity: bool = True
+    drive: bool = True
+
+    @property
+    def records_contacts(self) -> bool:
+        """Whether the force pass records its contacts for an impulse pass."""
+        return self.shear_impulse is not None or self.rolling_impulse is not None
+
+    @classmethod
+    def from_scene(cls, scene) -> "Laws":
+        e, c = scene.effects, scene.contact
+        impulse = c.shear_treatment == "impulse"
+        return cls(
+            normal=hertz_clipped if c.normal_force == "clipped" else hertz_literal,
+            shear_force=coulomb_viscous_shear if e.shear and not impulse else None,
+            rolling_force=rolling_friction if e.rolling and not impulse else None,
+            shear_impulse=coulomb_viscous_impulse if e.shear and impulse else None,
+            rolling_impulse=rolling_impulse if e.rolling and impulse else None,
+            slip=slip_with_spin if e.spin else slip_without_spin,
+            bottom={"parabolic": bowl_surface, "flat": flat_surface, "none": None}[e.bottom],
+            spin=e.spin,
+            pairs=e.pairs,
+            wall=e.wall,
+            roughness=e.roughness and e.bottom != "none",
+            gravity=e.gravity,
+            drive=e.drive,
+        )
