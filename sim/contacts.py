@@ -1,8 +1,7 @@
 """Contact force laws (Scherer et al. 2000, Eqs. 2–4), one per function.
 
-Each law is a small function of scalars, compiled into whichever kernel
-calls it (``numba.extending.register_jitable``: plain Python when called
-from Python, inlined machine code inside a kernel). The kernel factories of
+Each law is a small numba function of scalars (callable from Python too),
+compiled inline into whichever kernel calls it (:func:`law`). The kernel factories of
 :mod:`sim.forces` and :mod:`sim.impulses` compose them: a law is chosen by
 passing its function (see :class:`sim.laws.Laws`), never by a flag tested
 inside a loop. All quantities SI.
@@ -14,10 +13,30 @@ import math
 
 import numba as nb
 import numpy as np
-from numba.extending import register_jitable
 
-#: Decorator of a law: compiled inline into the kernel that calls it.
-law = register_jitable(inline="always")
+
+def law(fn=None, *, key: str | None = None):
+    """Compile a law, or a piece of a kernel, inline into whichever kernel calls it.
+
+    ``@law`` on a module-level function: a numba function (callable from
+    Python too, cached on disk). ``@law(key=...)`` on a function a factory
+    builds (a closure over the laws it composes): ``key`` names what it
+    closes over.
+
+    numba keys its disk cache of a kernel on the values the kernel closes
+    over, and a compiled function is such a value through an identity that
+    is random per process; every function here gets a stable one (its
+    qualified name and key), so the kernels composed of them load from the
+    cache instead of recompiling in every process.
+    """
+
+    def wrap(f):
+        dispatcher = nb.njit(inline="always", cache=key is None)(f)
+        dispatcher._set_uuid(f"{f.__module__}.{f.__qualname__}{key or ''}")
+        return dispatcher
+
+    return wrap(fn) if fn is not None else wrap
+
 
 
 @law
@@ -170,7 +189,7 @@ def implicit_viscous_coefficient(gamma: float, inverse_mass: float, response_tim
     return gamma / (1.0 + gamma * inverse_mass * response_time)
 
 
-@nb.njit(cache=True)
+@law
 def rng_uniform(state):
     """Uniform deviate in [−1, 1) from a xorshift64* generator.
 

@@ -24,7 +24,7 @@ from functools import lru_cache
 from typing import NamedTuple
 
 from sim.contacts import implicit_viscous_coefficient, law, rng_uniform
-from sim.laws import BOTTOM_CONTACT, WALL_CONTACT, Laws, relative_velocity
+from sim.laws import Laws
 from sim.workspace import D_CONTACTS, D_MAX_OVERLAP, D_MAX_OVERLAP_SPHERE
 
 
@@ -111,7 +111,8 @@ def make_force_kernel(laws: Laws):
     :class:`ForceParams`; ``ws`` the :class:`sim.workspace.Workspace`. It
     writes ``ws.force``, ``ws.torque`` (zeroed first), ``ws.diag``, and, when
     friction acts by impulses, the contacts (``ws.contact_ij``,
-    ``ws.contact_nf``, ``ws.n_recorded``) for :mod:`sim.impulses`.
+    ``ws.contact_nf``, ``ws.bottom_*``, ``ws.wall_*``, ``ws.n_recorded``)
+    for :mod:`sim.impulses`.
     """
     normal = laws.normal
     slip = laws.slip
@@ -129,71 +130,52 @@ def make_force_kernel(laws: Laws):
     GRAVITY = laws.gravity
     DRIVE = laws.drive
 
-    @law
-    def contact(i, j, nx, ny, nz, overlap, vel, spin, prm, ws):
-        """One contact, n from j to i (j < 0: a boundary at rest); returns (F_n, u·n)."""
-        ux, uy, uz = relative_velocity(vel, i, j)
+    @law(key=laws.key)
+    def contact(ux, uy, uz, wx, wy, wz, nx, ny, nz, overlap, gamma, prm):
+        """One contact, pair or boundary: the path every contact takes.
+
+        u = v_i − v_j and w = ω_i + ω_j (a boundary: v_j = ω_j = 0), n the
+        unit normal from j to i, ξ the overlap (m), ``gamma`` the viscous
+        shear coefficient of this kind of contact (kg/s). Returns F_n (N),
+        u·n (m/s), the shear force F_s on i (N) and the torque (−r_p n) × F_s
+        on i, and on j too (N m). Scalars only: a kernel's arrays stay in
+        its loops (an array passed to a helper costs a reference count).
+        """
         un = ux * nx + uy * ny + uz * nz
         fn = normal(overlap, un, prm.youngs, prm.gamma_n)
-        fx = fn * nx
-        fy = fn * ny
-        fz = fn * nz
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        qx = 0.0
+        qy = 0.0
+        qz = 0.0
         if SHEAR:
             r = prm.radius
-            sx, sy, sz = slip(spin, i, j, nx, ny, nz, ux, uy, uz, un, r)
-            gamma = prm.gamma_pair if j >= 0 else prm.gamma_wall
+            sx, sy, sz = slip(ux, uy, uz, un, nx, ny, nz, wx, wy, wz, r)
             tx, ty, tz = shear(sx, sy, sz, fn, prm.mu_s, gamma)
-            if j >= 0:
-                fx += tx
-                fy += ty
-                fz += tz
-            else:
-                # a boundary's normal and shear forces are added one after the
-                # other (the rounding of the kernel this one replaced)
-                ws.force[i, 0] += fx
-                ws.force[i, 1] += fy
-                ws.force[i, 2] += fz
-                fx = tx
-                fy = ty
-                fz = tz
             if SPIN:
-                # both bodies feel the same torque (−r_p n) × F_s
                 qx = -r * (ny * tz - nz * ty)
                 qy = -r * (nz * tx - nx * tz)
                 qz = -r * (nx * ty - ny * tx)
-                ws.torque[i, 0] += qx
-                ws.torque[i, 1] += qy
-                ws.torque[i, 2] += qz
-                if j >= 0:
-                    ws.torque[j, 0] += qx
-                    ws.torque[j, 1] += qy
-                    ws.torque[j, 2] += qz
-        ws.force[i, 0] += fx
-        ws.force[i, 1] += fy
-        ws.force[i, 2] += fz
-        if j >= 0:
-            ws.force[j, 0] -= fx
-            ws.force[j, 1] -= fy
-            ws.force[j, 2] -= fz
-        if RECORD:
-            k = ws.n_recorded[0]
-            ws.contact_ij[k, 0] = i
-            ws.contact_ij[k, 1] = j
-            ws.contact_nf[k, 0] = nx
-            ws.contact_nf[k, 1] = ny
-            ws.contact_nf[k, 2] = nz
-            ws.contact_nf[k, 3] = fn
-            ws.n_recorded[0] = k + 1
-        return fn, un
+        return fn, un, tx, ty, tz, qx, qy, qz
 
-    @law
+    @law(key=laws.key)
     def compute_forces(pos, vel, spin, t, prm, ws):
         n = pos.shape[0]
         r = prm.radius
         m = prm.mass
         force = ws.force
-        ws.force[:, :] = 0.0
-        ws.torque[:, :] = 0.0
+        torque = ws.torque
+        counts = ws.n_recorded
+        pair_ij = ws.contact_ij
+        pair_nf = ws.contact_nf
+        bottom_i = ws.bottom_i
+        bottom_nf = ws.bottom_nf
+        wall_i = ws.wall_i
+        wall_nf = ws.wall_nf
+        rng = ws.rng
+        force[:, :] = 0.0
+        torque[:, :] = 0.0
         bx = 0.0
         by = 0.0
         bz = 0.0
@@ -208,7 +190,12 @@ def make_force_kernel(laws: Laws):
         max_overlap = 0.0
         max_sphere = -1
         contacts = 0
-        ws.n_recorded[0] = 0
+        n_pair = 0
+        n_bottom = 0
+        n_wall = 0
+        wx = 0.0
+        wy = 0.0
+        wz = 0.0
 
         if PAIRS:
             diameter = 2.0 * r
@@ -231,8 +218,44 @@ def make_force_kernel(laws: Laws):
                     max_overlap = overlap
                     max_sphere = i
                 inv_dist = 1.0 / dist
-                contact(i, j, dx * inv_dist, dy * inv_dist, dz * inv_dist, overlap, vel, spin,
-                        prm, ws)
+                nx = dx * inv_dist
+                ny = dy * inv_dist
+                nz = dz * inv_dist
+                if SHEAR and SPIN:
+                    wx = spin[i, 0] + spin[j, 0]
+                    wy = spin[i, 1] + spin[j, 1]
+                    wz = spin[i, 2] + spin[j, 2]
+                fn, un, tx, ty, tz, qx, qy, qz = contact(
+                    vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2],
+                    wx, wy, wz, nx, ny, nz, overlap, prm.gamma_pair, prm)
+                fx = fn * nx
+                fy = fn * ny
+                fz = fn * nz
+                if SHEAR:
+                    fx += tx
+                    fy += ty
+                    fz += tz
+                    if SPIN:
+                        torque[i, 0] += qx
+                        torque[i, 1] += qy
+                        torque[i, 2] += qz
+                        torque[j, 0] += qx
+                        torque[j, 1] += qy
+                        torque[j, 2] += qz
+                force[i, 0] += fx
+                force[i, 1] += fy
+                force[i, 2] += fz
+                force[j, 0] -= fx
+                force[j, 1] -= fy
+                force[j, 2] -= fz
+                if RECORD:
+                    pair_ij[n_pair, 0] = i
+                    pair_ij[n_pair, 1] = j
+                    pair_nf[n_pair, 0] = nx
+                    pair_nf[n_pair, 1] = ny
+                    pair_nf[n_pair, 2] = nz
+                    pair_nf[n_pair, 3] = fn
+                    n_pair += 1
 
         wall_reach = max(prm.dish_radius - r, 0.0)
         wall_reach2 = wall_reach * wall_reach
@@ -243,10 +266,14 @@ def make_force_kernel(laws: Laws):
             x = pos[i, 0]
             y = pos[i, 1]
             z = pos[i, 2]
+            if SHEAR and SPIN:
+                wx = spin[i, 0]
+                wy = spin[i, 1]
+                wz = spin[i, 2]
             if BOTTOM:
                 q = 0.0
                 if ROUGH:
-                    q = prm.roughness * rng_uniform(ws.rng)
+                    q = prm.roughness * rng_uniform(rng)
                 nx, ny, nz, gap = surface(x, y, z, q, prm.bowl)
                 overlap = r - gap
                 if overlap > 0.0:
@@ -254,13 +281,34 @@ def make_force_kernel(laws: Laws):
                     if overlap > max_overlap:
                         max_overlap = overlap
                         max_sphere = i
-                    fn, un = contact(i, BOTTOM_CONTACT, nx, ny, nz, overlap, vel, spin, prm, ws)
+                    fn, un, tx, ty, tz, qx, qy, qz = contact(
+                        vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, nz, overlap,
+                        prm.gamma_wall, prm)
+                    # a boundary's normal and shear forces are added one after the other
+                    force[i, 0] += fn * nx
+                    force[i, 1] += fn * ny
+                    force[i, 2] += fn * nz
+                    if SHEAR:
+                        force[i, 0] += tx
+                        force[i, 1] += ty
+                        force[i, 2] += tz
+                        if SPIN:
+                            torque[i, 0] += qx
+                            torque[i, 1] += qy
+                            torque[i, 2] += qz
                     if ROLLING:
                         fx, fy, fz = rolling(vel[i, 0] - un * nx, vel[i, 1] - un * ny,
                                              vel[i, 2] - un * nz, fn, prm.roll, prm.roll_cap)
                         force[i, 0] += fx
                         force[i, 1] += fy
                         force[i, 2] += fz
+                    if RECORD:
+                        bottom_i[n_bottom] = i
+                        bottom_nf[n_bottom, 0] = nx
+                        bottom_nf[n_bottom, 1] = ny
+                        bottom_nf[n_bottom, 2] = nz
+                        bottom_nf[n_bottom, 3] = fn
+                        n_bottom += 1
             if WALL:
                 # the square root only for spheres within r_p of the wall
                 rho2 = x * x + y * y
@@ -273,10 +321,36 @@ def make_force_kernel(laws: Laws):
                             max_overlap = overlap
                             max_sphere = i
                         inv_rho = 1.0 / rho
-                        contact(i, WALL_CONTACT, -x * inv_rho, -y * inv_rho, 0.0, overlap, vel,
-                                spin, prm, ws)
-        ws.diag[D_MAX_OVERLAP] = max_overlap
-        ws.diag[D_MAX_OVERLAP_SPHERE] = max_sphere
-        ws.diag[D_CONTACTS] = contacts
+                        nx = -x * inv_rho
+                        ny = -y * inv_rho
+                        fn, un, tx, ty, tz, qx, qy, qz = contact(
+                            vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, 0.0, overlap,
+                            prm.gamma_wall, prm)
+                        # a boundary's normal and shear forces are added one after the other
+                        force[i, 0] += fn * nx
+                        force[i, 1] += fn * ny
+                        force[i, 2] += fn * 0.0
+                        if SHEAR:
+                            force[i, 0] += tx
+                            force[i, 1] += ty
+                            force[i, 2] += tz
+                            if SPIN:
+                                torque[i, 0] += qx
+                                torque[i, 1] += qy
+                                torque[i, 2] += qz
+                        if RECORD:
+                            wall_i[n_wall] = i
+                            wall_nf[n_wall, 0] = nx
+                            wall_nf[n_wall, 1] = ny
+                            wall_nf[n_wall, 2] = 0.0
+                            wall_nf[n_wall, 3] = fn
+                            n_wall += 1
+        counts[0] = n_pair
+        counts[1] = n_bottom
+        counts[2] = n_wall
+        diag = ws.diag
+        diag[D_MAX_OVERLAP] = max_overlap
+        diag[D_MAX_OVERLAP_SPHERE] = max_sphere
+        diag[D_CONTACTS] = contacts
 
     return compute_forces

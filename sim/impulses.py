@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 from sim.contacts import law
 from sim.forces import slip_compliance
-from sim.laws import BOTTOM_CONTACT, Laws, relative_velocity
+from sim.laws import Laws
 
 
 class ImpulseParams(NamedTuple):
@@ -97,51 +97,90 @@ def make_impulse_pass(laws: Laws):
     slip = laws.slip
     SPIN = laws.spin
 
-    @law
-    def apply_impulses(vel, spin, prm, ws):
+    @law(key=laws.key)
+    def contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn, coefficient, prm):
+        """The shear impulse of one contact, pair or boundary (see the force kernel's ``contact``).
+
+        u = v_i − v_j, w = ω_i + ω_j (boundary: v_j = ω_j = 0), n from j to
+        i, |F_n| (N), the viscous impulse per unit slip (kg). Returns the
+        impulse J on i (N s) and the angular impulse (−r_p n) × J on i, and
+        on j too (N m s).
+        """
         r = prm.radius
+        un = ux * nx + uy * ny + uz * nz
+        sx, sy, sz = slip(ux, uy, uz, un, nx, ny, nz, wx, wy, wz, r)
+        jx, jy, jz = shear(sx, sy, sz, coefficient, prm.shear_cap * fn)
+        return (jx, jy, jz, -r * (ny * jz - nz * jy), -r * (nz * jx - nx * jz),
+                -r * (nx * jy - ny * jx))
+
+    @law(key=laws.key)
+    def apply_impulses(vel, spin, prm, ws):
+        # Pairs, then bottom, then wall contacts: a sphere's bottom and wall
+        # impulses touch no other sphere, so this is the Gauss–Seidel order
+        # of contacts recorded pair by pair, then sphere by sphere.
+        counts = ws.n_recorded
         inv_m = prm.inv_mass
         inv_i = prm.inv_inertia
-        contact_ij = ws.contact_ij
-        contact_nf = ws.contact_nf
-        for k in range(ws.n_recorded[0]):
-            i = contact_ij[k, 0]
-            j = contact_ij[k, 1]
-            nx = contact_nf[k, 0]
-            ny = contact_nf[k, 1]
-            nz = contact_nf[k, 2]
-            fn = abs(contact_nf[k, 3])
-            if SHEAR:
-                ux, uy, uz = relative_velocity(vel, i, j)
-                un = ux * nx + uy * ny + uz * nz
-                sx, sy, sz = slip(spin, i, j, nx, ny, nz, ux, uy, uz, un, r)
-                c = prm.impulse_pair if j >= 0 else prm.impulse_wall
-                jx, jy, jz = shear(sx, sy, sz, c, prm.shear_cap * fn)
+        wx = 0.0
+        wy = 0.0
+        wz = 0.0
+        if SHEAR:
+            ij = ws.contact_ij
+            nf = ws.contact_nf
+            c = prm.impulse_pair
+            for k in range(counts[0]):
+                i = ij[k, 0]
+                j = ij[k, 1]
+                if SPIN:
+                    wx = spin[i, 0] + spin[j, 0]
+                    wy = spin[i, 1] + spin[j, 1]
+                    wz = spin[i, 2] + spin[j, 2]
+                jx, jy, jz, qx, qy, qz = contact_impulse(
+                    vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2],
+                    wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2], abs(nf[k, 3]), c, prm)
                 vel[i, 0] += jx * inv_m
                 vel[i, 1] += jy * inv_m
                 vel[i, 2] += jz * inv_m
-                if j >= 0:
-                    vel[j, 0] -= jx * inv_m
-                    vel[j, 1] -= jy * inv_m
-                    vel[j, 2] -= jz * inv_m
+                vel[j, 0] -= jx * inv_m
+                vel[j, 1] -= jy * inv_m
+                vel[j, 2] -= jz * inv_m
                 if SPIN:
-                    # angular impulse (−r_p n) × J, the same on both bodies
-                    qx = -r * (ny * jz - nz * jy)
-                    qy = -r * (nz * jx - nx * jz)
-                    qz = -r * (nx * jy - ny * jx)
                     spin[i, 0] += qx * inv_i
                     spin[i, 1] += qy * inv_i
                     spin[i, 2] += qz * inv_i
-                    if j >= 0:
-                        spin[j, 0] += qx * inv_i
-                        spin[j, 1] += qy * inv_i
-                        spin[j, 2] += qz * inv_i
-            if ROLLING and j == BOTTOM_CONTACT:
-                vn = vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz
-                jx, jy, jz = rolling(vel[i, 0] - vn * nx, vel[i, 1] - vn * ny, vel[i, 2] - vn * nz,
-                                     prm.rolling_cap * fn, prm.mass)
-                vel[i, 0] += jx * inv_m
-                vel[i, 1] += jy * inv_m
-                vel[i, 2] += jz * inv_m
+                    spin[j, 0] += qx * inv_i
+                    spin[j, 1] += qy * inv_i
+                    spin[j, 2] += qz * inv_i
+        c = prm.impulse_wall
+        for wall in range(2):
+            index = ws.wall_i if wall else ws.bottom_i
+            nf = ws.wall_nf if wall else ws.bottom_nf
+            for k in range(counts[2] if wall else counts[1]):
+                i = index[k]
+                nx = nf[k, 0]
+                ny = nf[k, 1]
+                nz = nf[k, 2]
+                fn = abs(nf[k, 3])
+                if SHEAR:
+                    if SPIN:
+                        wx = spin[i, 0]
+                        wy = spin[i, 1]
+                        wz = spin[i, 2]
+                    jx, jy, jz, qx, qy, qz = contact_impulse(
+                        vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, nz, fn, c, prm)
+                    vel[i, 0] += jx * inv_m
+                    vel[i, 1] += jy * inv_m
+                    vel[i, 2] += jz * inv_m
+                    if SPIN:
+                        spin[i, 0] += qx * inv_i
+                        spin[i, 1] += qy * inv_i
+                        spin[i, 2] += qz * inv_i
+                if ROLLING and not wall:
+                    vn = vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz
+                    jx, jy, jz = rolling(vel[i, 0] - vn * nx, vel[i, 1] - vn * ny,
+                                         vel[i, 2] - vn * nz, prm.rolling_cap * fn, prm.mass)
+                    vel[i, 0] += jx * inv_m
+                    vel[i, 1] += jy * inv_m
+                    vel[i, 2] += jz * inv_m
 
     return apply_impulses

@@ -197,32 +197,43 @@ def _check(pos, vel, limits, ws, step):
 
 
 @law
-def _gear_predict(z, m):
-    """Taylor-expand Nordsieck's scaled derivatives z (6, m) by one step (Pascal's triangle)."""
+def _gear_predict(z, m, rate, rate_scale, RATE):
+    """Taylor-expand Nordsieck's scaled derivatives z (6, m) by one step (Pascal's triangle).
+
+    With RATE (a compile-time constant), also writes ``rate`` = ``rate_scale``
+    · z₁, the predicted velocity, in the same pass.
+    """
     for j in range(m):
         z0, z1, z2, z3, z4, z5 = z[0, j], z[1, j], z[2, j], z[3, j], z[4, j], z[5, j]
         z[0, j] = z0 + z1 + z2 + z3 + z4 + z5
-        z[1, j] = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 5.0 * z5
+        v = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 5.0 * z5
+        z[1, j] = v
         z[2, j] = z2 + 3.0 * z3 + 6.0 * z4 + 10.0 * z5
         z[3, j] = z3 + 4.0 * z4 + 10.0 * z5
         z[4, j] = z4 + 5.0 * z5
+        if RATE:
+            rate[j] = v * rate_scale
 
 
 @law
-def _gear_correct(z, rate, scale, order, m, k0, k1, k2, k3, k4, k5):
+def _gear_correct(z, derivative, scale, order, m, k0, k1, k2, k3, k4, k5, rate, rate_scale, RATE):
     """Correct the scaled derivatives z (6, m) towards the evaluated derivative.
 
-    delta = scale · rate − z[order]: for positions (order 2) scale = dt²/(2m)
-    times the force; for spins (order 1) scale = dt/I times the torque.
+    delta = scale · derivative − z[order]: for positions (order 2) scale =
+    dt²/(2m) times the force; for spins (order 1) scale = dt/I times the
+    torque. With RATE, also writes ``rate`` = ``rate_scale`` · z₁ (the
+    corrected velocity) in the same pass.
     """
     for j in range(m):
-        delta = rate[j] * scale - z[order, j]
+        delta = derivative[j] * scale - z[order, j]
         z[0, j] += k0 * delta
         z[1, j] += k1 * delta
         z[2, j] += k2 * delta
         z[3, j] += k3 * delta
         z[4, j] += k4 * delta
         z[5, j] += k5 * delta
+        if RATE:
+            rate[j] = z[1, j] * rate_scale
 
 
 @law
@@ -324,20 +335,17 @@ def make_advance(laws: Laws, integrator: str):
         ff = ws.force.reshape(m)
         tf = ws.torque.reshape(m)
         for step in range(n_steps):
-            _gear_predict(xf, m)
-            for j in range(m):
-                vf[j] = xf[1, j] * inv_dt
+            _gear_predict(xf, m, vf, inv_dt, True)
             if SPIN:
-                _gear_predict(wf, m)
+                _gear_predict(wf, m, vf, inv_dt, False)
             t += dt
             if PAIRS and not _refresh_pairs(pos, prm, ws, step):
                 return t
             compute_forces(pos, vel, spin, t, prm.forces, ws)
-            _gear_correct(xf, ff, acc_scale, 2, m, C0, C1, C2, C3, C4, C5)
+            _gear_correct(xf, ff, acc_scale, 2, m, C0, C1, C2, C3, C4, C5, vf, inv_dt, True)
             if SPIN:
-                _gear_correct(wf, tf, alpha_scale, 1, m, D0, D1, D2, D3, D4, D5)
-            for j in range(m):
-                vf[j] = xf[1, j] * inv_dt
+                _gear_correct(wf, tf, alpha_scale, 1, m, D0, D1, D2, D3, D4, D5, vf, inv_dt,
+                              False)
             if IMPULSES:
                 # friction acts on the corrected velocity (r1) and spin (w0) only
                 apply_impulses(vel, spin, prm.impulses, ws)

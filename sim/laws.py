@@ -9,15 +9,14 @@ rolling law, the shape of the bottom, …) or ``None`` when the role is off;
 the factories close over these functions, so a law is chosen by picking a
 function and a role that is off is not in the machine code.
 
-The kinematics every contact shares (its relative velocity and the slip of
-its contact point) are here too, written once for pairs and boundaries
-alike: ``j >= 0`` is a second sphere, ``j < 0`` a boundary at rest
-(:data:`BOTTOM_CONTACT`, :data:`WALL_CONTACT`).
+The slip of a contact point, which every tangential law needs, is here too,
+written once for pairs and boundaries alike (a boundary is a body at rest
+that does not spin).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Callable
 
 from sim.contacts import (
@@ -30,39 +29,21 @@ from sim.contacts import (
     rolling_impulse,
 )
 
-#: Boundary codes in a contact's j (a sphere–boundary contact).
-BOTTOM_CONTACT = -1
-WALL_CONTACT = -2
-
-
 @law
-def relative_velocity(vel, i, j):
-    """u = v_i − v_j (m/s); v_i for a boundary at rest (j < 0)."""
-    if j >= 0:
-        return vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2]
-    return vel[i, 0], vel[i, 1], vel[i, 2]
+def slip_with_spin(ux, uy, uz, un, nx, ny, nz, wx, wy, wz, radius):
+    """Slip of the contact point: v_s = u − (u·n) n + r_p n × w (m/s).
 
-
-@law
-def slip_with_spin(spin, i, j, nx, ny, nz, ux, uy, uz, un, radius):
-    """Slip of the contact point: v_s = u − (u·n) n + r_p n × (ω_i + ω_j) (m/s).
-
-    n points from j to i; a boundary (j < 0) does not spin.
+    u = v_i − v_j the relative velocity, n the unit normal from j to i,
+    w = ω_i + ω_j the summed spins (ω_i alone at a boundary, which does not
+    spin).
     """
-    wx = spin[i, 0]
-    wy = spin[i, 1]
-    wz = spin[i, 2]
-    if j >= 0:
-        wx += spin[j, 0]
-        wy += spin[j, 1]
-        wz += spin[j, 2]
     return (ux - un * nx + radius * (ny * wz - nz * wy),
             uy - un * ny + radius * (nz * wx - nx * wz),
             uz - un * nz + radius * (nx * wy - ny * wx))
 
 
 @law
-def slip_without_spin(spin, i, j, nx, ny, nz, ux, uy, uz, un, radius):
+def slip_without_spin(ux, uy, uz, un, nx, ny, nz, wx, wy, wz, radius):
     """Slip without spins (``effects.spin`` off): the tangential relative velocity (m/s)."""
     return ux - un * nx, uy - un * ny, uz - un * nz
 
@@ -125,6 +106,14 @@ class Laws:
     roughness: bool = True
     gravity: bool = True
     drive: bool = True
+
+    @property
+    def key(self) -> str:
+        """The choice in words (names of the functions), for the identity of compiled pieces."""
+        def name(value):
+            return getattr(getattr(value, "py_func", value), "__name__", repr(value))
+
+        return "[" + ",".join(f"{f.name}={name(getattr(self, f.name))}" for f in fields(self)) + "]"
 
     @property
     def records_contacts(self) -> bool:

@@ -22,6 +22,13 @@ concentric-ring arrangements, compressed into the disc and relaxed the same
 way, are tried next. For small n a random start is usually feasible already
 and is returned as it is, i.e. spread uniformly over the dish.
 
+Large n (more than :data:`_LATTICE_MIN_N` spheres) start instead from a
+hexagonal lattice of spacing ``2 r_p + gap``, shifted and turned by the
+seed, cut to the disc, of which a seeded random subset of n sites is taken:
+feasible by construction and linear in n (10,000 spheres in well under a
+second), where the relaxation above costs O(n²) per iteration. Only when the
+lattice has too few sites in the disc does the relaxation take over.
+
 Units: SI throughout (m).
 """
 
@@ -53,6 +60,10 @@ _PAPER_RATIO = 10.0  # R / r_p of the paper: 50 mm / 5 mm
 _RELAX_MARGIN = 1e-5
 # Random starts tried before falling back to the lattice and ring templates.
 _RANDOM_STARTS = 3
+# Above this many spheres the seeded hexagonal-lattice packing comes first.
+_LATTICE_MIN_N = 200
+# Shifted and turned lattices tried before the relaxation takes over.
+_LATTICE_TRIES = 8
 
 
 def max_spheres(dish_radius: float = 0.05, sphere_radius: float = 0.005,
@@ -327,6 +338,13 @@ def _check_seed(seed) -> int:
 def _min_pair_distance(xy: np.ndarray) -> float:
     if len(xy) < 2:
         return math.inf
+    if len(xy) > _LATTICE_MIN_N:
+        # the nearest neighbour of every point from a k-d tree: O(n log n)
+        # time and O(n) memory, where the full distance matrix is O(n²)
+        from scipy.spatial import cKDTree
+
+        dist, _ = cKDTree(xy).query(xy, k=2)
+        return float(dist[:, 1].min())
     diff = xy[:, None, :] - xy[None, :, :]
     dist = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
     return float(dist[np.triu_indices(len(xy), 1)].min())
@@ -410,6 +428,11 @@ def _initial_positions_cached(n: int, dish_radius: float, sphere_radius: float,
         return is_feasible(x_u * unit, dish_radius=dish_radius,
                            sphere_radius=sphere_radius, gap=gap)
 
+    if n > _LATTICE_MIN_N:
+        x = _lattice_subset(n, rc_u, rng)
+        if x is not None and feasible(x):
+            return x * unit
+
     for _ in range(_RANDOM_STARTS):
         # sqrt of a uniform radius: uniform over the disc's area
         r = rc_u * np.sqrt(rng.random(n))
@@ -440,6 +463,30 @@ def _initial_positions_cached(n: int, dish_radius: float, sphere_radius: float,
         f"bottom of a dish of radius {dish_radius} m with gap {gap} m: no "
         f"feasible state found (max_spheres gives only an upper bound, "
         f"{max_spheres(dish_radius, sphere_radius, gap)}, for this geometry)")
+
+
+def _lattice_subset(n: int, rc: float, rng: np.random.Generator) -> np.ndarray | None:
+    """n sites, chosen at random, of a hexagonal lattice of unit-radius discs in the centre disc.
+
+    The lattice (spacing 2, a hair more so that round-off cannot bring two
+    sites closer) is shifted by a random vector of its cell and turned by a
+    random angle; sites within ``rc`` of the centre (a hair less) are kept.
+    None when fewer than n sites fit after :data:`_LATTICE_TRIES` tries.
+    """
+    spacing = 2.0 * (1.0 + 1e-9)
+    radius = rc * (1.0 - 1e-12)
+    k = int(radius / spacing) + 2
+    i, j = np.meshgrid(np.arange(-2 * k, 2 * k + 1), np.arange(-2 * k, 2 * k + 1), indexing="ij")
+    base = np.stack([spacing * (i + 0.5 * j), spacing * math.sqrt(3.0) / 2.0 * j],
+                    axis=-1).reshape(-1, 2)
+    for _ in range(_LATTICE_TRIES):
+        shift = spacing * (rng.random() * np.array([1.0, 0.0])
+                           + rng.random() * np.array([0.5, math.sqrt(3.0) / 2.0]))
+        sites = _rotate(base + shift, 2.0 * np.pi * rng.random(), False)
+        sites = sites[np.einsum("ij,ij->i", sites, sites) <= radius * radius]
+        if len(sites) >= n:
+            return sites[np.sort(rng.choice(len(sites), size=n, replace=False))]
+    return None
 
 
 def _farthest_free_point(xy: np.ndarray, d: float, rc: float,

@@ -41,9 +41,13 @@ class Workspace(NamedTuple):
         Positions at the last neighbour-list build (m).
     cell, order : (N,) int64; start : (cells + 1,) int64
         The cell list's work space.
-    contact_ij : (P + 2N, 2) int64; contact_nf : (P + 2N, 4) float; n_recorded : (1,) int64
-        The contacts of the last force evaluation for the impulse pass:
-        (i, j) with j < 0 a boundary, (n_x, n_y, n_z, F_n).
+    contact_ij : (P, 2) int64; contact_nf : (P, 4) float
+        The sphere–sphere contacts of the last force evaluation, for the
+        impulse pass: (i, j) and (n_x, n_y, n_z, F_n), n from j to i.
+    bottom_i, wall_i : (N,) int64; bottom_nf, wall_nf : (N, 4) float
+        The same for the sphere–bottom and sphere–wall contacts.
+    n_recorded : (3,) int64
+        How many contacts of each kind were recorded (pairs, bottom, wall).
     """
 
     force: np.ndarray
@@ -61,13 +65,16 @@ class Workspace(NamedTuple):
     start: np.ndarray
     contact_ij: np.ndarray
     contact_nf: np.ndarray
+    bottom_i: np.ndarray
+    bottom_nf: np.ndarray
+    wall_i: np.ndarray
+    wall_nf: np.ndarray
     n_recorded: np.ndarray
 
 
 def make_workspace(n: int, seed: int) -> Workspace:
     """Zeroed buffers for n spheres, the roughness generator seeded from ``seed``."""
     pairs = PAIRS_PER_SPHERE * n + 16
-    contacts = pairs + 2 * n
     return Workspace(
         force=np.zeros((n, 3)),
         torque=np.zeros((n, 3)),
@@ -82,7 +89,11 @@ def make_workspace(n: int, seed: int) -> Workspace:
         cell=np.zeros(n, dtype=np.int64),
         order=np.zeros(n, dtype=np.int64),
         start=np.zeros(cell_capacity(n) + 1, dtype=np.int64),
-        contact_ij=np.zeros((contacts, 2), dtype=np.int64),
-        contact_nf=np.zeros((contacts, 4)),
-        n_recorded=np.zeros(1, dtype=np.int64),
+        contact_ij=np.zeros((pairs, 2), dtype=np.int64),
+        contact_nf=np.zeros((pairs, 4)),
+        bottom_i=np.zeros(n, dtype=np.int64),
+        bottom_nf=np.zeros((n, 4)),
+        wall_i=np.zeros(n, dtype=np.int64),
+        wall_nf=np.zeros((n, 4)),
+        n_recorded=np.zeros(3, dtype=np.int64),
     )

@@ -188,3 +188,16 @@ def test_add_sphere_bad_input():
         add_sphere_at_wall(np.zeros((2, 2)))                 # two at one spot
     with pytest.raises(ValueError, match="not a feasible"):
         add_sphere_at_wall(np.array([[R, 0.0]]))            # in the wall
+
+
+def test_large_dish_is_packed_feasibly_and_per_seed():
+    # beyond the relaxation's reach: the seeded lattice packer, checked pair by pair
+    n = 600
+    radius = 0.05 * (n / 78) ** 0.5          # the area fraction of 78 in the paper's dish
+    a = initial_positions(n, dish_radius=radius, seed=5)
+    assert_feasible(a, n, dish_radius=radius)
+    np.testing.assert_array_equal(a, initial_positions(n, dish_radius=radius, seed=5))
+    b = initial_positions(n, dish_radius=radius, seed=6)
+    assert np.abs(np.sort(a[:, 0]) - np.sort(b[:, 0])).max() > 1e-4
+    # spread over the whole dish, not a patch of it
+    assert np.hypot(*a.T).max() > 0.9 * (radius - RP)
