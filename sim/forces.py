@@ -174,8 +174,10 @@ def make_force_kernel(laws: Laws):
         wall_i = ws.wall_i
         wall_nf = ws.wall_nf
         rng = ws.rng
-        force[:, :] = 0.0
-        torque[:, :] = 0.0
+        for i in range(n):
+            for c in range(3):
+                force[i, c] = 0.0
+                torque[i, c] = 0.0
         bx = 0.0
         by = 0.0
         bz = 0.0

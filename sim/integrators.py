@@ -92,6 +92,12 @@ KERNEL_SOURCE_DIGEST = _kernel_source_digest()
 #: so the instability checks still see NaN).
 STEP_FASTMATH = {"contract"}
 
+# The step loops are compiled without numba's reference counting (_nrt=False):
+# they allocate nothing (a compile error if they ever did) and only index
+# arrays the caller owns, but every kernel piece inlined into them that takes
+# the workspace (a NamedTuple of 20 arrays) would otherwise pay two atomic
+# counts per array per step, 0.8 µs of a 1.2 µs step at N = 1.
+
 
 GEAR2_CORRECTOR = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
 GEAR1_CORRECTOR = np.array([95.0 / 288.0, 1.0, 25.0 / 24.0, 35.0 / 72.0, 5.0 / 48.0, 1.0 / 120.0])
@@ -163,7 +169,10 @@ def _refresh_pairs(pos, prm, ws, step):
             ws.status[1] = step
             return False
         ws.n_pairs[0] = count
-        ref[:, :] = pos
+        for i in range(n):
+            ref[i, 0] = pos[i, 0]
+            ref[i, 1] = pos[i, 1]
+            ref[i, 2] = pos[i, 2]
     return True
 
 
@@ -264,7 +273,7 @@ def make_advance(laws: Laws, integrator: str):
 
     if integrator == "verlet":
 
-        @nb.njit(cache=True, fastmath=STEP_FASTMATH)
+        @nb.njit(cache=True, fastmath=STEP_FASTMATH, _nrt=False)
         def advance(x, w, t, n_steps, prm, ws, limits):
             if SOURCE < 0:   # never true: ties the cached kernel to its sources
                 return t
@@ -314,7 +323,7 @@ def make_advance(laws: Laws, integrator: str):
     C0, C1, C2, C3, C4, C5 = GEAR2_CORRECTOR
     D0, D1, D2, D3, D4, D5 = GEAR1_CORRECTOR
 
-    @nb.njit(cache=True, fastmath=STEP_FASTMATH)
+    @nb.njit(cache=True, fastmath=STEP_FASTMATH, _nrt=False)
     def advance(x, w, t, n_steps, prm, ws, limits):
         if SOURCE < 0:   # never true: ties the cached kernel to its sources
             return t
