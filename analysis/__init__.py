@@ -20,8 +20,11 @@ from .observables import (DISH_RADIUS_M, DRIVE_FREQUENCY_HZ, PACKING_FRACTIONS,
                           f_cm, f_cm_series, f_hyp, kinetic_energy, kinetic_energy_series,
                           ln_g_grey, position_histogram, radial_profile,
                           rotational_kinetic_energy, rotational_kinetic_energy_series)
+from .orbits import (ComLoop, PathShape, PerSphere, SingleSphereStates, com_loop, path_shape,
+                     per_sphere_f_cc, robust_spread, single_sphere_states)
 from .results import (BIAS_PARTS, RESULT_COLUMNS, PhaseBoundaries, fcc_sign_change,
-                      phase_boundaries, result_record, results_table)
+                      phase_boundaries, radial_area_density, result_record, results_table)
+from .rings import FORMED_RATIO, RingProfile, ring_formation_n, ring_profile
 from .statistics import (Estimate, PiecewiseLinearFit, block_average, block_bootstrap,
                          block_length_rule, fit_piecewise_linear,
                          integrated_autocorrelation_time, zero_crossing)
@@ -41,7 +44,11 @@ __all__ = [
     "FD_LAG_S", "BiasParts", "TracerBias", "chord_speed", "finite_difference_speed2",
     "noise_v2_bias", "path_f_cc", "path_kinetic_energy", "track_positions", "tracer_bias",
     "tracer_f_cc", "tracer_kinetic_energy", "tracer_position_histogram",
+    # orbits, rings
+    "ComLoop", "PathShape", "PerSphere", "SingleSphereStates", "com_loop", "path_shape",
+    "per_sphere_f_cc", "robust_spread", "single_sphere_states",
+    "FORMED_RATIO", "RingProfile", "ring_formation_n", "ring_profile",
     # results
     "BIAS_PARTS", "RESULT_COLUMNS", "PhaseBoundaries", "fcc_sign_change", "phase_boundaries",
-    "result_record", "results_table",
+    "radial_area_density", "result_record", "results_table",
 ]

@@ -31,7 +31,7 @@ from .statistics import Estimate, block_average
 
 __all__ = [
     "DISH_RADIUS_M", "SPHERE_RADIUS_M", "SPHERE_MASS_KG", "DRIVE_FREQUENCY_HZ",
-    "PACKING_FRACTIONS", "MIN_BLOCK_S",
+    "PACKING_FRACTIONS", "MIN_BLOCK_S", "R_MIN_M", "R_STAR_MIN_RADII",
     "f_cc_series", "f_cc", "f_cm_series", "f_cm",
     "kinetic_energy_series", "kinetic_energy",
     "rotational_kinetic_energy_series", "rotational_kinetic_energy",
@@ -51,6 +51,14 @@ PACKING_FRACTIONS = {"cubic": math.pi / 4, "rlp": math.pi**2 / 12}
 # undefined there. 1 pm is far below any physical resolution, so only exact
 # (or rounding-level) zeros are caught.
 R_MIN_M = 1e-12
+
+# Eqs. (7)-(8): a sphere closer than this many sphere radii to the centre of
+# mass has no defined angle about it. Neighbours in contact are 2 r_p apart, so
+# at most one sphere (a centre sphere, e.g. the middle of N = 7's hexagon,
+# median |r*| ~ 4 um) is ever this close; its (r* x v*)/|r*|^2 is the noise of
+# a tiny jiggle divided by a tiny radius (f_cm = +0.056 +- 0.118 Hz with it at
+# N = 7, -0.005 without). The minimum is the analogue of Eq. (6)'s.
+R_STAR_MIN_RADII = 0.5
 
 # Shortest block for time averages: three drive periods (2 s = 100 frames at
 # 20 ms), so that the drive's oscillation averages out inside each block

@@ -13,8 +13,26 @@ Columns (SI: Hz, J, s, m; ``*_err`` one block-averaged standard error):
 ``duration_s, dt_s``         trajectory length and sampling interval
 ``n_frames``                 trajectory frames
 ``fcc, fcc_err``             Eq. (6), all spheres (Hz)
-``fcm, fcm_err``             Eqs. (7)–(8), all spheres (Hz; NaN for N = 1)
-``fcom, fcom_err``           centre of mass's orbit about the dish centre (Hz; ≈ f_d)
+``fcm, fcm_err``             Eqs. (7)–(8), spheres farther than R_STAR_MIN_RADII r_p
+                             from the centre of mass (Hz; NaN for N = 1)
+``fcm_all[_err]``            the same with every sphere (the earlier reading)
+``fcom, fcom_err``           centre of mass's winding about the dish centre (Hz; the
+                             earlier reading of C4)
+``fcom_loop[_err]``          centre of mass's winding about its running mean over
+                             COM_WINDOW_PERIODS drive periods (Hz; ≈ f_d)
+``com_loop_radius_m``        ``|⟨r_cm e^{−iωt}⟩|`` (m), the f_d loop's radius
+``com_offset_m``             rms distance of the running mean from the centre (m)
+``fcc_sphere_spread``        robust spread of per-sphere f_cc (Hz; half the 16–84 % range)
+``fcc_sphere_corr_r``        Pearson r of per-sphere f_cc with mean radius
+``fcc_tracer_sphere``        the tracer's own per-sphere f_cc (Eq. 6 term, Hz)
+``ring<k>_ratio, ring<k>_r_m`` ring k from the wall (k = 1…6): trough/peak and radius
+``n_rings_formed``           rings with trough/peak < FORMED_RATIO
+``path_loop_fraction``       true tracer path: fraction of drive periods with a loop
+``path_curvature_changes``   true tracer path: curvature sign changes per drive period
+``n1_locked_fraction`` …     N = 1 only: fraction of drive periods locked on the circle
+                             at f_d, the first such (s), winding rate and mean radius in
+                             each state (``n1_f_locked, n1_f_wall, n1_r_locked_m,
+                             n1_r_wall_m, n1_first_locked_s``)
 ``fhyp_cub, fhyp_rlp``       Eq. (10), p = π/4 and π²/12 (Hz)
 ``ekin, ekin_err``           Eq. (11), translation, per sphere (J)
 ``ekin_rot, ekin_rot_err``   rotational, per sphere (J; NaN without omega)
@@ -49,9 +67,11 @@ import pandas as pd
 from . import _checks
 from .estimators import (FD_LAG_S, path_f_cc, path_kinetic_energy, track_positions,
                          tracer_bias, tracer_f_cc, tracer_kinetic_energy)
-from .observables import (DISH_RADIUS_M, DRIVE_FREQUENCY_HZ, SPHERE_MASS_KG, SPHERE_RADIUS_M,
-                          com_orbit_frequency, f_cc, f_cm, f_hyp, kinetic_energy,
-                          rotational_kinetic_energy)
+from .observables import (DISH_RADIUS_M, DRIVE_FREQUENCY_HZ, R_STAR_MIN_RADII, SPHERE_MASS_KG,
+                          SPHERE_RADIUS_M, com_orbit_frequency, f_cc, f_cm, f_hyp,
+                          kinetic_energy, rotational_kinetic_energy)
+from .orbits import com_loop, path_shape, per_sphere_f_cc, single_sphere_states
+from .rings import MAX_RINGS, ring_profile
 from .statistics import Estimate, PiecewiseLinearFit, fit_piecewise_linear, zero_crossing
 
 __all__ = ["RESULT_COLUMNS", "BIAS_PARTS", "result_record", "results_table",
@@ -70,8 +90,51 @@ RESULT_COLUMNS = (
      "n_track_frames", "n_found", "n_steps_fcc_tracer", "n_pairs_ekin_tracer",
      "fcc_block_s", "ekin_block_s", "fcc_tracer_block_s", "ekin_tracer_block_s"]
     + [f"{q}_bias_{p}{e}" for q in ("ekin", "fcc") for p in BIAS_PARTS for e in ("", "_err")]
-    + ["sigma_track_m", "ekin_noise_predicted", "notes"]
+    + ["sigma_track_m", "ekin_noise_predicted",
+       "fcm_all", "fcm_all_err", "fcom_loop", "fcom_loop_err", "com_loop_radius_m",
+       "com_offset_m", "fcc_sphere_spread", "fcc_sphere_corr_r", "fcc_tracer_sphere"]
+    + [f"ring{k}_{q}" for k in range(1, MAX_RINGS + 1) for q in ("ratio", "r_m")]
+    + ["n_rings_formed", "path_loop_fraction", "path_curvature_changes",
+       "n1_locked_fraction", "n1_first_locked_s", "n1_f_locked", "n1_f_wall",
+       "n1_r_locked_m", "n1_r_wall_m", "notes"]
 )
+
+#: Radial bin (m) of the all-sphere density that the rings are read from.
+RING_BIN_M = 0.25e-3
+
+
+def radial_area_density(pos, dish_radius: float, bin_m: float = RING_BIN_M):
+    """All-sphere positions → (r_mid (K,), density per unit area (K,)), m and m⁻²."""
+    r = np.hypot(pos[..., 0], pos[..., 1]).ravel()
+    edges = np.arange(0.0, dish_radius + bin_m, bin_m)
+    counts, _ = np.histogram(r, edges)
+    area = math.pi * (edges[1:] ** 2 - edges[:-1] ** 2)
+    return 0.5 * (edges[1:] + edges[:-1]), counts / max(r.size, 1) / area
+
+
+def _orbit_columns(rec, notes, t, pos, vel, tracer_index, sphere_radius, dish_radius,
+                   drive_frequency):
+    n = pos.shape[1]
+    loop = com_loop(t, pos, drive_frequency=drive_frequency)
+    _put(rec, notes, "fcom_loop", loop.frequency)
+    rec.update(com_loop_radius_m=loop.loop_radius_m, com_offset_m=loop.offset_rms_m)
+    ps = per_sphere_f_cc(pos, vel)
+    rec.update(fcc_sphere_spread=ps.spread, fcc_sphere_corr_r=ps.corr_r,
+               fcc_tracer_sphere=float(ps.f_cc[int(tracer_index)]))
+    rp = ring_profile(*radial_area_density(pos, dish_radius), sphere_radius=sphere_radius)
+    for k in range(rp.n_rings):
+        rec[f"ring{k + 1}_ratio"] = float(rp.ratio[k])
+        rec[f"ring{k + 1}_r_m"] = float(rp.radius_m[k])
+    rec["n_rings_formed"] = float(rp.n_formed)
+    shape = path_shape(t, pos[:, int(tracer_index), :2], drive_frequency=drive_frequency)
+    rec.update(path_loop_fraction=shape.loop_fraction,
+               path_curvature_changes=shape.curvature_changes_per_period)
+    if n == 1:
+        st = single_sphere_states(t, pos[:, 0, :2], dish_radius=dish_radius,
+                                  drive_frequency=drive_frequency)
+        rec.update(n1_locked_fraction=st.locked_fraction, n1_first_locked_s=st.first_locked_s,
+                   n1_f_locked=st.f_locked, n1_f_wall=st.f_wall, n1_r_locked_m=st.r_locked_m,
+                   n1_r_wall_m=st.r_wall_m)
 
 
 def _put(rec, notes, key, est: Estimate, block_key=None):
@@ -135,7 +198,8 @@ def result_record(t=None, pos=None, vel=None, omega=None, track: pd.DataFrame | 
         rec.update(N=float(n), n_frames=float(t.size), dt_s=dt,
                    duration_s=float(t[-1] - t[0]) + (dt if np.isfinite(dt) else 0.0))
         _put(rec, notes, "fcc", f_cc(t, pos, vel), "fcc_block_s")
-        _put(rec, notes, "fcm", f_cm(t, pos, vel))
+        _put(rec, notes, "fcm", f_cm(t, pos, vel, r_min=R_STAR_MIN_RADII * sphere_radius))
+        _put(rec, notes, "fcm_all", f_cm(t, pos, vel))
         _put(rec, notes, "fcom", com_orbit_frequency(t, pos))
         _put(rec, notes, "ekin", kinetic_energy(t, vel, mass), "ekin_block_s")
         if omega is not None:
@@ -143,6 +207,8 @@ def result_record(t=None, pos=None, vel=None, omega=None, track: pd.DataFrame | 
         if not 0 <= int(tracer_index) < n:
             raise ValueError(f"tracer_index must be in 0..{n - 1}, got {tracer_index!r}")
         true_xy = pos[:, int(tracer_index), :2]
+        _orbit_columns(rec, notes, t, pos, vel, tracer_index, sphere_radius, dish_radius,
+                       drive_frequency)
         _put(rec, notes, "fcc_tracer_true", path_f_cc(t, true_xy, what="true tracer"))
         _put(rec, notes, "ekin_tracer_true",
              path_kinetic_energy(t, true_xy, mass, lag_s=lag_s, what="true tracer"))
