@@ -1,30 +1,44 @@
 """The claims table: each of the paper's claims C1–C10 checked against our numbers.
 
 Every check reads its reference value and tolerance from
-``data/paper_values.toml`` (fixed before any run, with where in the paper
-each comes from) and the per-N table (one row per N, the pipeline's record
-averaged over seeds, :func:`aggregate`). A check returns a :class:`Claim`:
-the number we measured, its uncertainty, the verdict — ``agrees``,
-``does not agree`` or ``not tested`` (the sweep lacks the N it needs, or the
-claim is about the real experiment) — and what we found, in words. A claim
-we do not reproduce is reported as such; nothing here adjusts a tolerance to
-the data.
+``replicate/data/paper_values.toml`` (package data, fixed before any run, with
+where in the paper each comes from) and the per-N table (one row per N, the
+pipeline's record averaged over seeds, :func:`aggregate`). A check returns a
+:class:`Claim`: the number we measured, its uncertainty and which error that
+is (``error_used``), the verdict — ``agrees``, ``does not agree`` or ``not
+tested`` (the sweep lacks the N it needs, or the claim is about the real
+experiment) — and what we found, in words. Where issue 11 changed a test
+(C2, C3, C4, C7, C8) the first version's test still runs, on the same table,
+and its verdict is kept beside the new one (``earlier_verdict``,
+``earlier_found``), with the reason for the change (``changed``), so that a
+reader can see that no goalpost moved unseen. A claim we do not reproduce is
+reported as such; nothing here adjusts a tolerance to the data.
+
+The run's own constants (the drive frequency f_d, the amplitude A, the dish
+and sphere radii) come from the scene, not from this module or the TOML.
 """
 from __future__ import annotations
 
 import math
 import tomllib
 from dataclasses import asdict, dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["Claim", "PAPER_VALUES_PATH", "load_paper_values", "aggregate", "check_claims",
-           "claims_table", "AGREES", "DISAGREES", "NOT_TESTED"]
+__all__ = ["Claim", "PAPER_VALUES_RESOURCE", "paper_values_text", "load_paper_values",
+           "aggregate", "check_claims", "claims_table", "c10_claim", "ring_formation",
+           "AGREES", "DISAGREES", "NOT_TESTED"]
 
 AGREES, DISAGREES, NOT_TESTED = "agrees", "does not agree", "not tested"
-PAPER_VALUES_PATH = Path(__file__).resolve().parents[1] / "data" / "paper_values.toml"
+#: (package, resource) of the paper's values: package data, found with importlib.resources.
+PAPER_VALUES_RESOURCE = ("replicate", "data/paper_values.toml")
+
+# what each kind of error bar is called in the table
+ERR_BLOCK = "within-run (block average)"
+ERR_SEEDS = "scatter between seeds (sd/sqrt K)"
 
 
 @dataclass(frozen=True)
@@ -40,17 +54,41 @@ class Claim:
     unit: str
     verdict: str
     found: str          # what we found, in words
+    error_used: str = ""       # which error the verdict rests on
+    earlier_verdict: str = ""  # the first version's test on the same table ("" if unchanged)
+    earlier_found: str = ""
+    changed: str = ""          # why the test changed
+
+
+def paper_values_text() -> str:
+    """The packaged ``paper_values.toml`` (works from an installed wheel as from the checkout)."""
+    package, name = PAPER_VALUES_RESOURCE
+    ref = resources.files(package).joinpath(name)
+    if not ref.is_file():
+        raise FileNotFoundError(f"package data {package}/{name} is missing from this install")
+    return ref.read_text(encoding="utf-8")
 
 
 def load_paper_values(path=None) -> dict:
-    path = Path(path) if path else PAPER_VALUES_PATH
+    """The paper's values: the packaged file, or ``path`` if given."""
+    if path is None:
+        return tomllib.loads(paper_values_text())
+    path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"paper values {str(path)!r} do not exist")
     return tomllib.loads(path.read_text())
 
 
+def _earlier(pv, cid):
+    """The claim's parameters as the first version read them."""
+    p = dict(pv[cid])
+    p.update(p.pop("earlier", {}))
+    return p
+
+
 # numeric columns averaged over seeds, with their errors combined
 _VALUE_ERR = [("fcc", "fcc_err"), ("fcm", "fcm_err"), ("fcom", "fcom_err"),
+              ("fcm_all", "fcm_all_err"), ("fcom_loop", "fcom_loop_err"),
               ("ekin", "ekin_err"), ("ekin_rot", "ekin_rot_err"),
               ("fcc_tracer", "fcc_tracer_err"), ("ekin_tracer", "ekin_tracer_err"),
               ("fcc_tracer_true", "fcc_tracer_true_err"),
@@ -62,8 +100,10 @@ def aggregate(records: pd.DataFrame) -> pd.DataFrame:
 
     Values are the mean over seeds; the error is the larger of the combined
     block errors (√Σσ²/K) and the scatter between seeds (sd/√K, K ≥ 2); the
-    seed scatter is kept as ``<col>_seed_sd``. Other numeric columns are
-    averaged; cost columns summed where they are totals.
+    seed scatter is kept as ``<col>_seed_sd``, the combined block error as
+    ``<col>_block_err``, and ``<col>_err_from_seeds`` is 1.0 where the scatter
+    between seeds is the larger (the error in ``<col>_err``), else 0.0. Other
+    numeric columns are averaged; cost columns summed where they are totals.
     """
     if records is None or len(records) == 0:
         return pd.DataFrame()
@@ -82,6 +122,8 @@ def aggregate(records: pd.DataFrame) -> pd.DataFrame:
             row[f"{v}_seed_sd"] = sd
             scatter = sd / math.sqrt(k) if np.isfinite(sd) else math.nan
             row[e] = float(np.nanmax([comb, scatter])) if np.isfinite([comb, scatter]).any() else math.nan
+            row[f"{v}_block_err"] = comb
+            row[f"{v}_err_from_seeds"] = float(np.isfinite(scatter) and not (comb >= scatter))
         for c in g.columns:
             if c in row or c in ("notes", "protocol", "integrator", "scene_digest", "key", "error"):
                 continue
@@ -127,11 +169,12 @@ def _c1(df, pv):
     small = df[df["N"] <= 3]
     found = (f"f_cc changes sign at N = {_fmt(x)} ± {_fmt(e)}; f_cc(N ≤ 3) = "
              + ", ".join(f"{v:+.3f}" for v in small["fcc"]) + " Hz")
-    return Claim("C1", p["claim"], p["source"], paper, x, e, "N", AGREES if ok else DISAGREES, found)
+    return Claim("C1", p["claim"], p["source"], paper, x, e, "N", AGREES if ok else DISAGREES, found,
+                 "fit of f_cc(N), its points' errors: " + _err_used(df, "fcc"))
 
 
-def _c2(df, pv):
-    p = pv["C2"]
+def _c2_earlier(df, pv):
+    p = _earlier(pv, "C2")
     paper = f"|f_cc^tracer − f_cc| ≤ {p['n_sigma']:g}σ for N > {p['above_n']}"
     need = {"fcc", "fcc_tracer"}
     if not need <= set(df.columns):
@@ -157,8 +200,8 @@ def _c2(df, pv):
                  AGREES if ok else DISAGREES, found)
 
 
-def _c3(df, pv):
-    p = pv["C3"]
+def _c3_earlier(df, pv):
+    p = _earlier(pv, "C3")
     paper = (f"|f_cm| < {p['rotation_ratio_max']:g} f_cc in rotation; |f_cc − f_cm| ≤ "
              f"{p['coincide_tolerance_hz']:g} Hz for N > {p['coincide_above_n']}")
     d = df[np.isfinite(df["fcm"]) & np.isfinite(df["fcc"])] if "fcm" in df else df.iloc[0:0]
@@ -181,8 +224,8 @@ def _c3(df, pv):
                  AGREES if (ok_rot and ok_high) else DISAGREES, found)
 
 
-def _c4(df, pv):
-    p = pv["C4"]
+def _c4_earlier(df, pv):
+    p = _earlier(pv, "C4")
     fd = p["f_d_hz"]
     paper = f"f_com = {fd:g} Hz (± {100 * p['relative_tolerance']:g} %) for every N"
     d = df[np.isfinite(df["fcom"])] if "fcom" in df else df.iloc[0:0]
@@ -222,10 +265,10 @@ def _c5(df, pv):
                      f"f_hyp = [{lo:+.3f}, {hi:+.3f}] Hz")
     found = "; ".join(parts)
     return Claim("C5", p["claim"], p["source"], paper, worst, worst_err, "Hz outside band",
-                 AGREES if ok else DISAGREES, found)
+                 AGREES if ok else DISAGREES, found, _err_used(d, "fcc", "fcm"))
 
 
-def _c6(df, pv):
+def _c6(df, pv, scene=None):
     p = pv["C6"]
     paper = (f"P(r=0)/P_max < {p['centre_ratio_max']:g} at N = 1; r95(1) > r95(3); r95 ∝ N "
              f"for 3 ≤ N ≤ {p['linear_n_max']}")
@@ -240,13 +283,15 @@ def _c6(df, pv):
     ok = ratio < p["centre_ratio_max"] and r1 > r3 and (np.isfinite(corr) and corr >= p["linear_r_min"])
     found = (f"N = 1: centre/peak density {ratio:.2f}; r95 = {1e3 * r1:.1f} mm (N = 1), "
              f"{1e3 * r3:.1f} mm (N = 3); Pearson r of r95 vs N over 3…{p['linear_n_max']}: "
-             f"{_fmt(corr)} ({len(lin)} N)")
+             f"{_fmt(corr)} ({len(lin)} N); " + _n1_states(by_n.loc[1], scene)
+             + " (P over the whole record, both states)")
     return Claim("C6", p["claim"], p["source"], paper, ratio, math.nan, "P(0)/P_max",
-                 AGREES if ok else DISAGREES, found)
+                 AGREES if ok else DISAGREES, found,
+                 "none (thresholds on the positions' histogram; seeds averaged)")
 
 
-def _c7(df, pv):
-    p = pv["C7"]
+def _c7_earlier(df, pv):
+    p = _earlier(pv, "C7")
     paper = (f"≥ {p['min_rings']} rings, trough/peak < {p['max_contrast']:g} for N > "
              f"{p['rings_above_n']}; E_kin({p['frozen_n']}) < {p['frozen_ekin_fraction']:g} max")
     hi = df[df["N"] > p["rings_above_n"]]
@@ -268,10 +313,10 @@ def _c7(df, pv):
                  "trough/peak", AGREES if ok else DISAGREES, found)
 
 
-def _c8(df, pv):
+def _c8_earlier(df, pv):
     from analysis import phase_boundaries
 
-    p = pv["C8"]
+    p = _earlier(pv, "C8")
     paper = "dE/dN: 0 → > 0 → ≤ 0"
     if len(df) < 9:
         return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
@@ -311,45 +356,342 @@ def _c9(df, pv):
              f"{_fmt(sc(rel_lo), digits=2)}; tracker noise alone adds a median "
              f"{_fmt(100 * noise, digits=2)} % of E_kin")
     return Claim("C9", p["claim"], p["source"], paper, frac, math.nan, "fraction",
-                 AGREES if frac >= p["min_fraction"] else DISAGREES, found)
+                 AGREES if frac >= p["min_fraction"] else DISAGREES, found,
+                 "none (a count of the N where the tracer's E_kin is the larger)")
 
 
-def _c10(scene, pv, e_value=None):
+def _err_used(df, *cols) -> str:
+    """Which error the rows' ``<col>_err`` holds: within-run or the scatter between seeds."""
+    k = int(df["n_seeds"].max()) if "n_seeds" in df and len(df) else 1
+    if k < 2:
+        return ERR_BLOCK + "; one seed per N"
+    parts = []
+    for c in cols:
+        flag = f"{c}_err_from_seeds"
+        if flag in df:
+            n_seed = int(np.nansum(df[flag].to_numpy(float)))
+            parts.append(f"{c}: {ERR_SEEDS} at {n_seed} of {len(df)} N, {ERR_BLOCK} elsewhere")
+    return "; ".join(parts) + f"; up to {k} seeds per N"
+
+
+def _c2(df, pv):
+    p = pv["C2"]
+    paper = (f"|f_cc^tracer − f_cc| ≤ {p['n_sigma']:g}σ for N > {p['above_n']}, σ with the "
+             "spread between spheres")
+    need = {"fcc", "fcc_tracer", "fcc_sphere_spread"}
+    if not need <= set(df.columns):
+        return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     "no camera-side or per-sphere f_cc")
+    ok_rows = np.isfinite(df["fcc_tracer"]) & np.isfinite(df["fcc"])
+    hi, lo = df[(df["N"] > p["above_n"]) & ok_rows], df[(df["N"] <= p["above_n"]) & ok_rows]
+    if len(hi) == 0:
+        return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no N > {p['above_n']} in the sweep. " + p["not_tested"])
+    d = (hi["fcc_tracer"] - hi["fcc"]).to_numpy(float)
+    spread = np.nan_to_num(hi["fcc_sphere_spread"].to_numpy(float))
+    s = np.sqrt(spread ** 2 + np.nan_to_num(hi["fcc_tracer_err"].to_numpy(float)) ** 2
+                + np.nan_to_num(hi["fcc_err"].to_numpy(float)) ** 2)
+    z = np.abs(d) / np.where(s > 0, s, np.nan)
+    frac = float(np.mean(np.nan_to_num(z, nan=np.inf) <= p["n_sigma"]))
+    rms_hi = float(np.sqrt(np.mean(d ** 2)))
+    rms_lo = (float(np.sqrt(np.mean((lo["fcc_tracer"] - lo["fcc"]).to_numpy(float) ** 2)))
+              if len(lo) else math.nan)
+    worst = int(np.nanargmax(z)) if np.isfinite(z).any() else 0
+    corr = hi["fcc_sphere_corr_r"].to_numpy(float) if "fcc_sphere_corr_r" in hi else np.array([])
+    found = (f"{100 * frac:.0f} % of the {len(hi)} N > {p['above_n']} agree within "
+             f"{p['n_sigma']:g}σ; spread between spheres {np.nanmin(spread):.3f}…"
+             f"{np.nanmax(spread):.3f} Hz against the tracer's own error "
+             f"{np.nanmedian(hi['fcc_tracer_err']):.4f} Hz (median); worst N = "
+             f"{int(hi['N'].iloc[worst])}: {d[worst]:+.3f} Hz = {z[worst]:.1f}σ; per-sphere f_cc vs "
+             f"mean radius: median Pearson r {_fmt(float(np.nanmedian(corr)) if corr.size else math.nan, digits=2)}; "
+             f"rms(tracer − ensemble) = {rms_hi:.3f} Hz above, {_fmt(rms_lo)} Hz below (more "
+             f"scatter below: {'yes' if rms_lo > rms_hi else 'no'}). " + p["not_tested"])
+    return Claim("C2", p["claim"], p["source"], paper, frac, math.nan, "fraction",
+                 AGREES if frac >= p["min_fraction"] else DISAGREES, found,
+                 "spread of per-sphere f_cc (between spheres, ⊕ tracer and ensemble errors; "
+                 + _err_used(hi, "fcc", "fcc_tracer") + ")")
+
+
+def _c3(df, pv):
+    from analysis.observables import R_STAR_MIN_RADII
+
+    p = pv["C3"]
+    paper = (f"|f_cm| < {p['rotation_ratio_max']:g} f_cc where f_cc ≥ "
+             f"{p['rotation_fcc_min_hz']:g} Hz; |f_cc − f_cm| ≤ {p['coincide_tolerance_hz']:g} Hz "
+             f"for N > {p['coincide_above_n']}")
+    d = df[np.isfinite(df["fcm"]) & np.isfinite(df["fcc"])] if "fcm" in df else df.iloc[0:0]
+    rot = d[(d["fcc"] >= p["rotation_fcc_min_hz"]) & (d["fcc"] > 2 * d["fcc_err"])]
+    high = d[d["N"] > p["coincide_above_n"]]
+    if len(rot) == 0 or len(high) == 0:
+        return Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
+                     f"needs N in the rotation mode ({len(rot)}) and N > "
+                     f"{p['coincide_above_n']} ({len(high)})")
+    ratio = (rot["fcm"].abs() / rot["fcc"]).to_numpy(float)
+    diff = (high["fcc"] - high["fcm"]).abs().to_numpy(float)
+    sig = np.hypot(high["fcc_err"], high["fcm_err"]).to_numpy(float)
+    ok_rot = bool(np.all(ratio < p["rotation_ratio_max"]))
+    ok_high = bool(np.all(diff <= p["coincide_tolerance_hz"] + 2 * np.nan_to_num(sig)))
+    k = int(np.argmax(diff))
+    found = (f"rotation mode (f_cc ≥ {p['rotation_fcc_min_hz']:g} Hz: N = "
+             f"{', '.join(str(int(n)) for n in rot['N'])}): |f_cm|/f_cc ≤ {ratio.max():.2f}; "
+             f"N > {p['coincide_above_n']}: max |f_cc − f_cm| = {diff[k]:.4f} ± {sig[k]:.4f} Hz "
+             f"(N = {int(high['N'].iloc[k])}). f_cm leaves out spheres within "
+             f"{R_STAR_MIN_RADII:g} r_p of the centre of mass")
+    return Claim("C3", p["claim"], p["source"], paper, float(diff[k]), float(sig[k]), "Hz",
+                 AGREES if (ok_rot and ok_high) else DISAGREES, found,
+                 _err_used(high, "fcc", "fcm"))
+
+
+def _c4(df, pv, scene=None):
+    p = pv["C4"]
+    fd = float(scene.drive.frequency) if scene is not None else float(p["f_d_hz"])
+    tol = p["relative_tolerance"] * fd
+    paper = (f"f_com = f_d = {fd:g} Hz (± {100 * p['relative_tolerance']:g} %) for every N; "
+             "about the running mean")
+    col = "fcom_loop" if "fcom_loop" in df else "fcom"
+    d = df[np.isfinite(df[col])] if col in df else df.iloc[0:0]
+    if len(d) == 0:
+        return Claim("C4", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
+                     "no centre-of-mass frequency")
+    n1_text = ""
+    rows = d[d["N"] > 1]
+    one = d[d["N"] == 1]
+    vals = list(rows[col].to_numpy(float))
+    errs = list(np.nan_to_num(rows[col + "_err"].to_numpy(float)))
+    ns = list(rows["N"].astype(int))
+    if len(one):
+        n1_text = "; " + _n1_states(one.iloc[0], scene)
+        lf = float(one["n1_locked_fraction"].iloc[0]) if "n1_locked_fraction" in one else math.nan
+        if np.isfinite(lf) and lf > 0:   # N = 1 judged in its locked state
+            vals.append(float(one["n1_f_locked"].iloc[0]))
+            errs.append(0.0)
+            ns.append(1)
+    if not vals:
+        return Claim("C4", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
+                     "no N with a defined centre-of-mass loop" + n1_text)
+    vals, errs, ns = np.array(vals), np.array(errs), np.array(ns)
+    dev = np.abs(vals - fd)
+    bad = ns[dev > tol + 2 * errs]
+    k = int(np.argmax(dev - 2 * errs))
+    radius = rows["com_loop_radius_m"].to_numpy(float) if "com_loop_radius_m" in rows else np.array([math.nan])
+    hi = rows[rows["N"] == rows["N"].max()]
+    found = (f"f_com (winding about the running mean) from {vals.min():.3f} to {vals.max():.3f} Hz; "
+             f"worst N = {ns[k]}: {vals[k]:.3f} ± {errs[k]:.3f} Hz; loop radius "
+             f"{1e3 * np.nanmin(radius):.2f}…{1e3 * np.nanmax(radius):.2f} mm"
+             + (f" ({1e3 * float(hi['com_loop_radius_m'].iloc[0]):.2f} mm at N = "
+                f"{int(hi['N'].iloc[0])}, riding {1e3 * float(hi['com_offset_m'].iloc[0]):.2f} mm "
+                "off-centre)" if len(hi) and "com_offset_m" in hi else "")
+             + (f"; off for N = {', '.join(map(str, bad))}" if len(bad) else "") + n1_text)
+    return Claim("C4", p["claim"], p["source"], paper, float(vals[k]), float(errs[k]), "Hz",
+                 AGREES if len(bad) == 0 else DISAGREES, found,
+                 _err_used(rows, "fcom_loop") + "; N = 1 locked state: the state's mean, no error")
+
+
+def _n1_states(row, scene=None) -> str:
+    """N = 1 in words: which state, for what fraction of the record, and each state's numbers."""
+    lf = float(row.get("n1_locked_fraction", math.nan))
+    if not np.isfinite(lf):
+        return "N = 1: states not measured"
+    a = float(scene.drive.amplitude) if scene is not None else math.nan
+    txt = (f"N = 1 locked on the circle at f_d for {100 * lf:.0f} % of the record")
+    if lf > 0:
+        txt += (f" (from t = {float(row['n1_first_locked_s']):.0f} s of the record: "
+                f"{float(row['n1_f_locked']):.3f} Hz at r = {1e3 * float(row['n1_r_locked_m']):.1f} mm"
+                + (f", 5A/7 = {1e3 * 5 * a / 7:.2f} mm" if np.isfinite(a) else "") + ")")
+    if lf < 1:
+        txt += (f", wall-bouncing for {100 * (1 - lf):.0f} % ({float(row['n1_f_wall']):.3f} Hz at "
+                f"mean r = {1e3 * float(row['n1_r_wall_m']):.1f} mm)")
+    return txt
+
+
+def ring_formation(df: pd.DataFrame):
+    """(ns, formation N per ring from the wall, ratios (M, K)) from the table's ring columns."""
+    from analysis import ring_formation_n
+
+    cols = sorted((c for c in df.columns if c.startswith("ring") and c.endswith("_ratio")
+                   and c[4:-6].isdigit()), key=lambda c: int(c[4:-6]))
+    if not cols:
+        return np.empty(0), np.empty(0), np.empty((0, 0))
+    ns = df["N"].to_numpy(float)
+    ratios = df[cols].to_numpy(float)
+    return ns, ring_formation_n(ns, ratios), ratios
+
+
+def _c7(df, pv):
+    p = pv["C7"]
+    paper = (f"each of the ≥ {p['min_rings']} rings (from the wall) formed (trough/peak < "
+             f"{p['formed_ratio']:g}) from N ≤ {p['rings_above_n']} + {p['tolerance_n']} on, outer "
+             f"first; E_kin({p['frozen_n']}) < {p['frozen_ekin_fraction']:g} max")
+    if len(df) == 0 or p["frozen_n"] not in set(df["N"].astype(int)) or df["N"].max() <= p["rings_above_n"]:
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"needs N > {p['rings_above_n']} and N = {p['frozen_n']} in the sweep")
+    ns, form, ratios = ring_formation(df)
+    if form.size == 0:
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     "no per-ring contrast in the table")
+    formed_last = np.isfinite(form)
+    k_rings = int(formed_last.sum())
+    # rings formed at the largest N, counted from the wall (ring 1 …)
+    f_formed = form[formed_last]
+    n_all = float(np.max(f_formed)) if k_rings else math.nan
+    ok_all = k_rings >= p["min_rings"] and n_all <= p["rings_above_n"] + p["tolerance_n"]
+    outer_first = bool(np.all(np.diff(f_formed) >= 0)) if k_rings else False
+    e78 = float(df.loc[df["N"] == p["frozen_n"], "ekin"].iloc[0])
+    frac = e78 / float(df["ekin"].max())
+    ok = ok_all and outer_first and frac < p["frozen_ekin_fraction"]
+    parts = [f"ring {k + 1} ({1e3 * float(np.nanmedian(df[f'ring{k + 1}_r_m'])):.0f} mm): "
+             + (f"N = {form[k]:g}" if np.isfinite(form[k]) else "not formed")
+             for k in range(form.size) if f"ring{k + 1}_r_m" in df and np.isfinite(df[f"ring{k + 1}_r_m"]).any()]
+    shape = ""
+    if "path_loop_fraction" in df:
+        def med(a, b, col):
+            g = df[(df["N"] >= a) & (df["N"] <= b)][col].to_numpy(float)
+            return float(np.nanmedian(g)) if np.isfinite(g).any() else math.nan
+        shape = (f" Tracer paths: loops in {_fmt(med(36, 56, 'path_loop_fraction'), digits=2)} of "
+                 f"the drive periods for 36 ≤ N ≤ 56, {_fmt(med(63, 78, 'path_loop_fraction'), digits=2)}"
+                 f" for N ≥ 63 (median); curvature sign changes per period "
+                 f"{_fmt(med(36, 56, 'path_curvature_changes'), digits=2)} and "
+                 f"{_fmt(med(63, 78, 'path_curvature_changes'), digits=2)} (reported, not tested).")
+    found = (f"formation N from the wall inward: {'; '.join(parts)}; {k_rings} rings formed at "
+             f"N = {int(ns.max())}, all from N = {_fmt(n_all)} on; outer first: "
+             f"{'yes' if outer_first else 'no'}; E_kin({p['frozen_n']})/max = {frac:.2f}." + shape)
+    return Claim("C7", p["claim"], p["source"], paper, n_all, math.nan, "N (all rings formed)",
+                 AGREES if ok else DISAGREES, found,
+                 "none (a threshold on each N's mean profile; seeds averaged)")
+
+
+def _c8(df, pv):
+    from analysis import phase_boundaries
+
+    p = pv["C8"]
+    paper = (f"dE/dN: 0 (|slope| ≤ {p['flat_fraction']:g} × the other phases' or 2σ) → > 0 → ≤ 0")
+    if len(df) < 9:
+        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"{len(df)} N: a 3-segment fit needs at least 9")
+    try:
+        pb = phase_boundaries(df, "ekin", "ekin_err")
+    except ValueError as exc:
+        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"fit failed: {exc}")
+    s, se = pb.slopes, pb.slopes_err
+    scale = max(abs(s[1]), abs(s[2]))
+    flat = abs(s[0]) <= 2 * se[0] or abs(s[0]) <= p["flat_fraction"] * scale
+    ok = bool(flat and s[1] > 2 * se[1] and s[2] <= 2 * se[2])
+    red = pb.fit.chi2 / pb.fit.dof if pb.fit.dof > 0 else math.nan
+    diag = ""
+    if "ekin_seed_sd" in df and np.isfinite(df["ekin_seed_sd"]).any():
+        k = df["n_seeds"].to_numpy(float)
+        ratio = (df["ekin_seed_sd"] / (df["ekin_block_err"] * np.sqrt(k))).to_numpy(float)
+        diag = (f"; scatter between seeds / within-run error: median {np.nanmedian(ratio):.1f} "
+                f"(the square ≈ the reduced χ² a fit with within-run errors gets)")
+    found = (f"breakpoints N = {pb.boundaries[0]:.1f} ± {pb.boundaries_err[0]:.1f} and "
+             f"{pb.boundaries[1]:.1f} ± {pb.boundaries_err[1]:.1f}; slopes "
+             + ", ".join(f"{1e6 * a:+.4f} ± {1e6 * b:.4f}" for a, b in zip(s, se)) + " µJ per sphere"
+             f"; |slope 1| / max(|slope 2|, |slope 3|) = {abs(s[0]) / scale:.3f}; reduced χ² = "
+             f"{red:.1f}" + diag)
+    return Claim("C8", p["claim"], p["source"], paper, float(abs(s[0]) / scale), math.nan,
+                 "|slope 1| / other phases", AGREES if ok else DISAGREES, found,
+                 "fit error of E_kin(N), scaled by √(reduced χ²) where > 1; points: "
+                 + _err_used(df, "ekin"))
+
+
+def c10_claim(pv: dict, normal_force: str, restitution: dict) -> Claim:
+    """C10 from restitution values computed elsewhere (e.g. by the sweep).
+
+    Parameters
+    ----------
+    pv : dict
+        The paper values.
+    normal_force : str
+        The run's reading of Eq. (2), "clipped" or "literal".
+    restitution : dict
+        ``{"clipped": e, "literal": e}`` at the paper's speed (``pv["C10"]["speed_m_s"]``);
+        the run's reading must be present, the other may be NaN.
+    """
     p = pv["C10"]
     paper = f"e = {p['e']:g} ± {p['tolerance']:g} at {p['speed_m_s']:g} m/s"
-    if e_value is None:
-        from sim.restitution import restitution
-
-        e_value = restitution(p["speed_m_s"], scene=scene)
-    other = "literal" if scene.contact.normal_force == "clipped" else "clipped"
-    try:
-        from sim.restitution import restitution
-
-        e_other = restitution(p["speed_m_s"], scene=scene.replace(**{"contact.normal_force": other}))
-    except Exception:  # noqa: BLE001 - the other reading is a side note only
-        e_other = math.nan
+    if normal_force not in restitution:
+        raise ValueError(f"restitution has no value for normal_force = {normal_force!r}: "
+                         f"got {sorted(restitution)}")
+    e_value = float(restitution[normal_force])
+    other = "literal" if normal_force == "clipped" else "clipped"
+    e_other = float(restitution.get(other, math.nan))
     ok = abs(e_value - p["e"]) <= p["tolerance"]
-    found = (f"e = {e_value:.4f} with normal_force = '{scene.contact.normal_force}' (the run's); "
+    found = (f"e = {e_value:.4f} with normal_force = '{normal_force}' (the run's); "
              f"{e_other:.4f} with '{other}'")
-    return Claim("C10", p["claim"], p["source"], paper, float(e_value), math.nan, "",
-                 AGREES if ok else DISAGREES, found)
+    return Claim("C10", p["claim"], p["source"], paper, e_value, math.nan, "",
+                 AGREES if ok else DISAGREES, found, "none (a deterministic integration)")
 
 
-def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None) -> list[Claim]:
-    """All ten claims from the per-N table (see :func:`aggregate`) and the run's scene."""
+def _c10(scene, pv, restitution=None):
+    if restitution is None:
+        from sim.restitution import restitution as e_of
+
+        restitution = {}
+        for reading in ("clipped", "literal"):
+            try:
+                restitution[reading] = e_of(pv["C10"]["speed_m_s"], scene=scene.replace(
+                    **{"contact.normal_force": reading}))
+            except Exception:  # noqa: BLE001 - the other reading is a side note only
+                if reading == scene.contact.normal_force:
+                    raise
+                restitution[reading] = math.nan
+    return c10_claim(pv, scene.contact.normal_force, restitution)
+
+
+_CHECKS = {"C1": _c1, "C2": _c2, "C3": _c3, "C4": _c4, "C5": _c5, "C6": _c6, "C7": _c7,
+           "C8": _c8, "C9": _c9}
+_EARLIER = {"C2": _c2_earlier, "C3": _c3_earlier, "C4": _c4_earlier, "C7": _c7_earlier,
+            "C8": _c8_earlier}
+
+
+def _run(cid, f, df, pv, scene):
+    try:
+        if not len(df):
+            return Claim(cid, pv[cid]["claim"], pv[cid]["source"], "", math.nan, math.nan, "",
+                         NOT_TESTED, "no results")
+        return f(df, pv, scene) if f is _c4 or f is _c6 else f(df, pv)
+    except (KeyError, ValueError, IndexError) as exc:
+        return Claim(cid, pv[cid]["claim"], pv[cid]["source"], "", math.nan, math.nan, "",
+                     NOT_TESTED, f"check could not run: {type(exc).__name__}: {exc}")
+
+
+def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None, *,
+                 restitution: dict | None = None) -> list[Claim]:
+    """All ten claims from the per-N table (see :func:`aggregate`) and the run's scene.
+
+    Parameters
+    ----------
+    table : DataFrame
+        One row per N.
+    scene : sim.Scene
+        The run's base scene (its drive, geometry and contact law).
+    paper_values : dict, optional
+        Default: the packaged ``paper_values.toml``.
+    restitution : dict, optional
+        ``{"clipped": e, "literal": e}`` at 0.1 m/s if the sweep computed them
+        (:func:`c10_claim`); otherwise C10 integrates them here.
+    """
     pv = paper_values or load_paper_values()
     df = table.sort_values("N").reset_index(drop=True) if len(table) else table
     out = []
-    for f in (_c1, _c2, _c3, _c4, _c5, _c6, _c7, _c8, _c9):
-        cid = f.__name__[1:].upper()
-        try:
-            out.append(f(df, pv) if len(df) else Claim(
-                cid, pv[cid]["claim"], pv[cid]["source"], "", math.nan, math.nan, "", NOT_TESTED,
-                "no results"))
-        except (KeyError, ValueError, IndexError) as exc:
-            out.append(Claim(cid, pv[cid]["claim"], pv[cid]["source"], "", math.nan, math.nan, "",
-                             NOT_TESTED, f"check could not run: {type(exc).__name__}: {exc}"))
-    out.append(_c10(scene, pv))
+    for cid, f in _CHECKS.items():
+        claim = _run(cid, f, df, pv, scene)
+        if cid in _EARLIER:
+            early_df = df
+            if cid == "C3" and "fcm_all" in df:
+                early_df = df.drop(columns=["fcm", "fcm_err"]).rename(
+                    columns={"fcm_all": "fcm", "fcm_all_err": "fcm_err"})
+            early = _run(cid, _EARLIER[cid], early_df, pv, scene)
+            claim = Claim(**{**asdict(claim), "earlier_verdict": early.verdict,
+                             "earlier_found": early.found,
+                             "changed": pv[cid].get("earlier", {}).get("changed", "")})
+        out.append(claim)
+    try:
+        out.append(_c10(scene, pv, restitution))
+    except (KeyError, ValueError) as exc:
+        out.append(Claim("C10", pv["C10"]["claim"], pv["C10"]["source"], "", math.nan, math.nan,
+                         "", NOT_TESTED, f"check could not run: {type(exc).__name__}: {exc}"))
     return out
 
 

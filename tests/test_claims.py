@@ -1,0 +1,186 @@
+"""The claims' verdict logic on synthetic per-N tables: one that must agree, one that must not."""
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import f_hyp
+from replicate.claims import (AGREES, DISAGREES, NOT_TESTED, aggregate, c10_claim, check_claims,
+                              claims_table, load_paper_values, paper_values_text)
+from sim import Scene
+
+NS = [1, 2, 3, 4, 5, 7, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 57, 60, 63, 66, 70, 72, 75, 78]
+RING_N = [40, 45, 50, 55, 57]          # ring k (from the wall) forms at this N
+E_RESTITUTION = {"clipped": 0.683, "literal": 0.672}
+
+
+def agreeing_table() -> pd.DataFrame:
+    """A table built to satisfy every claim's reading in paper_values.toml."""
+    rows = []
+    for n in NS:
+        lo, hi = sorted([f_hyp(n, "rlp"), f_hyp(n, "cubic")])
+        if n <= 35:
+            fcc = 0.5 * (35 - n) / 34
+        elif n <= 68:
+            fcc = -0.1 * (n - 35) / 33
+        else:
+            fcc = 0.5 * (lo + hi)
+        fcm = 0.1 * fcc if fcc >= 0.1 else (fcc if n > 65 else 0.5 * fcc)
+        # E_kin: a first phase that rises 25x slower than the next (the paper's 'dE/dN = 0'),
+        # with error bars far too small to call it 0 within 2 sigma
+        if n <= 20:
+            e = 1e-6 + 0.002e-6 * n
+        elif n <= 60:
+            e = 1.04e-6 + 0.05e-6 * (n - 20)
+        else:
+            e = 3.04e-6 - 0.15e-6 * (n - 60)
+        spread = 0.05
+        sign = 1 if n % 2 else -1
+        row = dict(N=float(n), n_seeds=1.0, fcc=fcc, fcc_err=0.002, fcm=fcm, fcm_err=0.002,
+                   fcm_all=fcm, fcm_all_err=0.002, fcom=1.5, fcom_err=0.002,
+                   fcom_loop=1.5 + 0.001 * sign, fcom_loop_err=0.002,
+                   com_loop_radius_m=1e-3, com_offset_m=2e-4, fhyp_cub=f_hyp(n, "cubic"),
+                   fhyp_rlp=f_hyp(n, "rlp"), ekin=e, ekin_err=1e-10,
+                   fcc_tracer=fcc + sign * 1.0 * spread, fcc_tracer_err=0.004,
+                   fcc_sphere_spread=spread, fcc_sphere_corr_r=-0.8,
+                   ekin_tracer=1.2 * e, ekin_tracer_err=1e-9,
+                   centre_density_ratio=0.1 if n == 1 else 0.9,
+                   r95_m=0.04 if n == 1 else 0.01 + 0.0005 * (n - 3),
+                   n_rings=5.0 if n > 57 else 2.0, ring_contrast=0.55,
+                   path_loop_fraction=0.9 if n >= 63 else 0.3, path_curvature_changes=1.0)
+        for k, nk in enumerate(RING_N, start=1):
+            row[f"ring{k}_ratio"] = 0.3 if n >= nk else (0.8 if n >= 30 else math.nan)
+            row[f"ring{k}_r_m"] = 0.0446 - 0.0087 * (k - 1)
+        if n == 1:
+            row.update(fcom_loop=0.62, fcom=0.62, n1_locked_fraction=0.6, n1_first_locked_s=32.0,
+                       n1_f_locked=1.5, n1_f_wall=0.5, n1_r_locked_m=6.8e-3, n1_r_wall_m=0.03)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def disagreeing_table() -> pd.DataFrame:
+    """The same table, with each changed claim broken the way a real difference would be."""
+    df = agreeing_table()
+    n = df["N"]
+    df.loc[n == 78, "fcom_loop"] = 1.2                               # C4
+    df["fcc_tracer"] = df["fcc"] + 5 * df["fcc_sphere_spread"]        # C2
+    rot = df["fcc"] >= 0.1
+    df.loc[rot, "fcm"] = 0.8 * df.loc[rot, "fcc"]                     # C3
+    df.loc[n < 66, "ring3_ratio"] = 0.8                               # C7: ring 3 forms at 66
+    df["ekin"] = np.where(n <= 60, 1e-6 + 0.05e-6 * n, 4e-6 - 0.15e-6 * (n - 60))  # C8
+    return df
+
+
+@pytest.fixture(scope="module")
+def claims():
+    scene = Scene()
+    good = {c.id: c for c in check_claims(agreeing_table(), scene, restitution=E_RESTITUTION)}
+    bad = {c.id: c for c in check_claims(disagreeing_table(), scene, restitution=E_RESTITUTION)}
+    return good, bad
+
+
+def test_agreeing_table_agrees_with_every_claim(claims):
+    good, _ = claims
+    for cid in [f"C{i}" for i in range(1, 11)]:
+        assert good[cid].verdict == AGREES, (cid, good[cid].found)
+        assert good[cid].error_used, cid
+
+
+def test_disagreeing_table_fails_the_claims_it_breaks(claims):
+    good, bad = claims
+    for cid in ("C2", "C3", "C4", "C7", "C8"):
+        assert bad[cid].verdict == DISAGREES, (cid, bad[cid].found)
+    assert "off for N = 78" in bad["C4"].found
+    assert "ring 3" in bad["C7"].found and "N = 66" in bad["C7"].found
+
+
+def test_earlier_readings_are_kept_beside_the_new(claims):
+    good, _ = claims
+    for cid in ("C2", "C3", "C4", "C7", "C8"):
+        assert good[cid].earlier_verdict in (AGREES, DISAGREES, NOT_TESTED)
+        assert good[cid].changed
+    # the agreeing table was built so that the first version's tests fail where issue 11
+    # found them misleading: the tracer's within-run error without the spread between
+    # spheres (C2), the mean trough/peak over rings (C7), '= 0 within 2 sigma' of tiny
+    # within-run errors (C8), N = 1 over the whole record (C4)
+    for cid in ("C2", "C4", "C7", "C8"):
+        assert good[cid].earlier_verdict == DISAGREES, cid
+    for cid in ("C1", "C5", "C6", "C9", "C10"):
+        assert good[cid].earlier_verdict == "" and good[cid].changed == ""
+
+
+def test_c2_uses_the_spread_between_spheres():
+    df = agreeing_table()
+    df["fcc_sphere_spread"] = 0.0       # the tracer 1 spread off with no spread: 12 sigma off
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C2"].verdict == DISAGREES
+
+
+def test_c3_rotation_mode_excludes_the_sign_change():
+    df = agreeing_table()
+    near_zero = (df["fcc"] > 0) & (df["fcc"] < 0.1)
+    df.loc[near_zero, "fcm"] = 5 * df.loc[near_zero, "fcc"]   # the ratio diverges near f_cc = 0
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C3"].verdict == AGREES
+    assert got["C3"].earlier_verdict == DISAGREES
+
+
+def test_c4_n1_verdict_names_the_state_and_its_fraction(claims):
+    good, _ = claims
+    assert "locked on the circle at f_d for 60 %" in good["C4"].found
+    assert "wall-bouncing for 40 %" in good["C4"].found
+    assert "5A/7 = 6.81 mm" in good["C4"].found       # A from the scene
+    df = agreeing_table()
+    df.loc[df["N"] == 1, "n1_f_locked"] = 1.3           # locked, but not at f_d
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C4"].verdict == DISAGREES and "off for N = 1" in got["C4"].found
+
+
+def test_c4_uses_the_scenes_drive_frequency():
+    df = agreeing_table()
+    df["fcom_loop"] = 2.0
+    df.loc[df["N"] == 1, "n1_f_locked"] = 2.0
+    scene = Scene().replace(**{"drive.frequency": 2.0})
+    got = {c.id: c for c in check_claims(df, scene, restitution=E_RESTITUTION)}
+    assert got["C4"].verdict == AGREES
+
+
+def test_aggregate_takes_the_seed_scatter_when_larger_and_says_so():
+    recs = pd.DataFrame({"N": [10.0, 10.0, 10.0, 20.0, 20.0, 20.0],
+                         "ekin": [1.0, 2.0, 3.0, 1.0, 1.0001, 0.9999],
+                         "ekin_err": [0.01] * 6})
+    t = aggregate(recs).set_index("N")
+    assert t.loc[10, "ekin_err"] == pytest.approx(1.0 / math.sqrt(3))   # sd 1, K = 3
+    assert t.loc[10, "ekin_err_from_seeds"] == 1.0
+    assert t.loc[20, "ekin_err"] == pytest.approx(math.sqrt(3 * 0.01 ** 2) / 3)
+    assert t.loc[20, "ekin_err_from_seeds"] == 0.0
+
+
+def test_c10_from_values_given_by_the_sweep():
+    pv = load_paper_values()
+    assert c10_claim(pv, "literal", E_RESTITUTION).verdict == AGREES
+    assert c10_claim(pv, "clipped", {"clipped": 0.70, "literal": 0.672}).verdict == DISAGREES
+    with pytest.raises(ValueError, match="normal_force"):
+        c10_claim(pv, "literal", {"clipped": 0.683})
+
+
+def test_paper_values_are_package_data():
+    ref = resources.files("replicate").joinpath("data/paper_values.toml")
+    assert ref.is_file()
+    pv = tomllib.loads(paper_values_text())
+    assert all(f"C{i}" in pv for i in range(1, 11))
+    assert load_paper_values() == pv
+    with pytest.raises(FileNotFoundError, match="nowhere.toml"):
+        load_paper_values("nowhere.toml")
+
+
+def test_empty_table_is_not_tested():
+    got = check_claims(pd.DataFrame(), Scene(), restitution=E_RESTITUTION)
+    assert [c.verdict for c in got[:9]] == [NOT_TESTED] * 9
+    tab = claims_table(got)
+    assert {"error_used", "earlier_verdict", "changed"} <= set(tab.columns)
