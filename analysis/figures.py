@@ -45,18 +45,18 @@ import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from .observables import (DISH_RADIUS_M, DRIVE_FREQUENCY_HZ, SPHERE_RADIUS_M,
-                          PositionHistogram, RadialProfile, f_hyp, ln_g_grey)
+from .observables import (CAMERA_PX_PER_MM, DISH_RADIUS_M, DRIVE_AMPLITUDE_M, DRIVE_FREQUENCY_HZ,
+                          SPHERE_RADIUS_M, PositionHistogram, RadialProfile, f_hyp, ln_g_grey)
 from .results import fcc_sign_change, phase_boundaries
 
 __all__ = ["PAPER_N", "PAPER_WINDOWS_S", "DRIVE_AMPLITUDE_M",
            "fig5_trajectories", "fig6_probability", "fig7_radial_distribution",
-           "fig8_fcc", "fig9_frequencies", "fig10_kinetic_energy"]
+           "fig8_fcc", "fig9_frequencies", "fig10_kinetic_energy",
+           "fig_per_sphere_fcc", "fig_com_loop", "fig_rings", "fig_single_sphere"]
 
 # Fig. 5 caption: N = 1, t = 6 s; N = 10, 20 s; N = 45, 14 s; N = 63, 8 s.
 PAPER_WINDOWS_S = {1: 6.0, 10: 20.0, 45: 14.0, 63: 8.0}
 PAPER_N = tuple(PAPER_WINDOWS_S)
-DRIVE_AMPLITUDE_M = 9.53e-3
 
 SIM_STYLE = dict(color="tab:blue", marker="o", mfc="none", ms=4, lw=0, elinewidth=0.8, capsize=0)
 CAM_STYLE = dict(color="tab:red", marker="s", ms=3.5, lw=0, elinewidth=0.8, capsize=0)
@@ -198,7 +198,7 @@ def fig5_trajectories(camera_paths: Mapping | None = None, sim_paths: Mapping | 
 # Fig. 6
 # --------------------------------------------------------------------------
 
-def _image(P, px_per_mm=2.14):
+def _image(P, px_per_mm=CAMERA_PX_PER_MM):
     if isinstance(P, PositionHistogram):
         img, s, (cx, cy) = np.asarray(P.P, float), P.px_per_mm, P.centre_px
     else:
@@ -475,4 +475,140 @@ def fig10_kinetic_energy(results: pd.DataFrame, *, boundaries="fit",
     ax.set_xlabel("number of spheres N")
     ax.set_ylabel(r"$E_{kin}$ per sphere (µJ)")
     ax.legend(fontsize=7, frameon=False)
+    return fig
+
+
+# --------------------------------------------------------------------------
+# figures behind the claims (issue 11): not in the paper
+# --------------------------------------------------------------------------
+
+def fig_per_sphere_fcc(per_sphere: Mapping) -> Figure:
+    """Per-sphere f_cc against mean radius, one panel per N (claim C2).
+
+    Parameters
+    ----------
+    per_sphere : mapping {N: (r_mean_m (N,), f_cc (N,) Hz, tracer_index or None)}
+        From :func:`analysis.per_sphere_f_cc`. The tracer is drawn in red, the
+        ensemble's f_cc (the mean) as a dashed line.
+    """
+    if not per_sphere:
+        raise ValueError("per_sphere is empty: give {N: (r_mean_m, f_cc, tracer_index)}")
+    ns = sorted(per_sphere)
+    fig = Figure(figsize=(2.6 * len(ns), 2.8), constrained_layout=True)
+    axes = fig.subplots(1, len(ns), squeeze=False)[0]
+    for ax, n in zip(axes, ns):
+        r, f, tracer = per_sphere[n]
+        r, f = np.asarray(r, float) * 1e3, np.asarray(f, float)
+        ax.plot(r, f, "o", ms=3, mfc="none", color="tab:blue", label="spheres")
+        if tracer is not None and 0 <= int(tracer) < f.size:
+            ax.plot(r[int(tracer)], f[int(tracer)], "o", ms=6, color="tab:red", label="tracer")
+        ax.axhline(np.nanmean(f), ls="--", lw=0.8, color="k", label="ensemble $f_{cc}$")
+        ax.axhline(0, color="0.7", lw=0.5)
+        ax.set_title(f"N = {n}", fontsize=9)
+        ax.set_xlabel("mean radius (mm)")
+    axes[0].set_ylabel("per-sphere $f_{cc}$ (Hz)")
+    axes[0].legend(fontsize=7, frameon=False)
+    return fig
+
+
+def fig_com_loop(results: pd.DataFrame, *, drive_frequency: float = DRIVE_FREQUENCY_HZ) -> Figure:
+    """The centre of mass's orbit (claim C4): frequency about the dish centre and about
+    the running mean, and the loop's radius and offset, against N.
+
+    Columns: ``N``, ``fcom[_err]``, ``fcom_loop[_err]`` (Hz), ``com_loop_radius_m``,
+    ``com_offset_m`` (m); missing ones are left out.
+    """
+    df = _check_table(results)
+    fig = Figure(figsize=(5.5, 5.0), constrained_layout=True)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    ax1.axhline(drive_frequency, color="0.6", lw=0.8, label="$f_d$")
+    for col, style, lab in (("fcom", CAM_STYLE, "about the dish centre (earlier)"),
+                            ("fcom_loop", SIM_STYLE, "about its running mean")):
+        s = _series(df, col)
+        if s is not None:
+            _errorbar(ax1, s, label=lab, **style)
+    ax1.set_ylabel("centre-of-mass orbit (Hz)")
+    ax1.legend(fontsize=7, frameon=False)
+    for col, mk, lab in (("com_loop_radius_m", "o", r"loop radius $|\langle r_{cm} e^{-i\omega t}\rangle|$"),
+                         ("com_offset_m", "s", "offset of the running mean (rms)")):
+        if col in df and np.isfinite(df[col]).any():
+            ax2.plot(df["N"], 1e3 * df[col], mk, ms=3.5, mfc="none", label=lab)
+    ax2.set_yscale("log")
+    ax2.set_xlabel("number of spheres N")
+    ax2.set_ylabel("mm")
+    ax2.legend(fontsize=7, frameon=False)
+    return fig
+
+
+def fig_rings(results: pd.DataFrame, *, formed_ratio: float = 0.5,
+              formation_n=None) -> Figure:
+    """Ring formation (claim C7): each ring's trough/peak ratio against N, rings
+    counted from the wall, with the 'formed' threshold; and the tracer path's
+    loops and curvature sign changes per drive period.
+
+    Columns: ``N``, ``ring<k>_ratio`` (k = 1, 2, …), optionally ``ring<k>_r_m``,
+    ``path_loop_fraction``, ``path_curvature_changes``.
+    """
+    df = _check_table(results)
+    cols = sorted((c for c in df.columns if c.startswith("ring") and c.endswith("_ratio")
+                   and c[4:-6].isdigit()), key=lambda c: int(c[4:-6]))
+    fig = Figure(figsize=(5.5, 5.2), constrained_layout=True)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    for i, c in enumerate(cols):
+        y = df[c].to_numpy(float)
+        if not np.isfinite(y).any():
+            continue
+        k = int(c[4:-6])
+        rcol = f"ring{k}_r_m"
+        where = (f", {1e3 * np.nanmedian(df[rcol]):.0f} mm" if rcol in df
+                 and np.isfinite(df[rcol]).any() else "")
+        line, = ax1.plot(df["N"], y, "o-", ms=3, lw=0.8, label=f"ring {k}{where}")
+        if formation_n is not None and i < len(formation_n) and np.isfinite(formation_n[i]):
+            ax1.axvline(formation_n[i], color=line.get_color(), lw=0.6, ls=":")
+    ax1.axhline(formed_ratio, color="k", lw=0.8, ls="--", label=f"formed: < {formed_ratio:g}")
+    ax1.set_ylim(0, 1.05)
+    ax1.set_ylabel("trough / peak (ring from the wall)")
+    ax1.legend(fontsize=6, frameon=False, ncol=2)
+    for col, mk, lab in (("path_loop_fraction", "o", "periods with a loop"),
+                         ("path_curvature_changes", "s", "curvature sign changes / period")):
+        if col in df and np.isfinite(df[col]).any():
+            ax2.plot(df["N"], df[col], mk, ms=3.5, mfc="none", label=lab)
+    ax2.set_xlabel("number of spheres N")
+    ax2.set_ylabel("tracer path (true)")
+    ax2.legend(fontsize=7, frameon=False)
+    return fig
+
+
+def fig_single_sphere(t, xy, locked, *, drive_frequency: float = DRIVE_FREQUENCY_HZ,
+                      circle_radius: float | None = None) -> Figure:
+    """N = 1's two states: distance from the centre against time, locked periods shaded.
+
+    Parameters
+    ----------
+    t : array_like, shape (T,)
+        s.
+    xy : array_like, shape (T, ≥2)
+        m.
+    locked : array_like of bool, shape (n_periods,)
+        From :func:`analysis.single_sphere_states` (periods from ``t[0]``).
+    circle_radius : float, optional
+        The locked circle's radius (m), e.g. 5A/7, drawn as a line.
+    """
+    t = np.asarray(t, float)
+    xy = np.asarray(xy, float)
+    locked = np.asarray(locked, bool)
+    fig = Figure(figsize=(6.5, 2.8), constrained_layout=True)
+    ax = fig.subplots()
+    period = 1.0 / drive_frequency
+    for k in np.flatnonzero(locked):
+        ax.axvspan(t[0] + k * period, t[0] + (k + 1) * period, color="tab:green", alpha=0.15, lw=0)
+    ax.plot(t, 1e3 * np.hypot(xy[:, 0], xy[:, 1]), "-", lw=0.6, color="k")
+    if circle_radius is not None:
+        ax.axhline(1e3 * circle_radius, color="tab:green", lw=0.8, ls="--", label="5A/7")
+        ax.legend(fontsize=7, frameon=False)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("|r| (mm)")
+    frac = locked.mean() if locked.size else math.nan
+    ax.set_title(f"N = 1: locked on the circle at f_d (shaded) for {100 * frac:.0f} % of the record",
+                 fontsize=9)
     return fig

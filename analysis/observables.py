@@ -31,6 +31,7 @@ from .statistics import Estimate, block_average
 
 __all__ = [
     "DISH_RADIUS_M", "SPHERE_RADIUS_M", "SPHERE_MASS_KG", "DRIVE_FREQUENCY_HZ",
+    "DRIVE_AMPLITUDE_M", "CAMERA_SHAPE", "CAMERA_PX_PER_MM",
     "PACKING_FRACTIONS", "MIN_BLOCK_S", "R_MIN_M", "R_STAR_MIN_RADII",
     "f_cc_series", "f_cc", "f_cm_series", "f_cm",
     "kinetic_energy_series", "kinetic_energy",
@@ -44,6 +45,11 @@ DISH_RADIUS_M = 0.050
 SPHERE_RADIUS_M = 0.005
 SPHERE_MASS_KG = 1.309e-3  # rho = 2.5 g/cm^3: m = (4/3) pi r_p^3 rho
 DRIVE_FREQUENCY_HZ = 1.5
+DRIVE_AMPLITUDE_M = 9.53e-3
+# The paper's camera (Sec. II A): 256 x 256 px, the 100 mm dish on 214 px. The
+# defaults of the pixel-grid functions; a run passes its own camera's values.
+CAMERA_SHAPE = (256, 256)
+CAMERA_PX_PER_MM = 2.14
 # Eq. (10): cubic p = pi/4, random loose p = pi^2/12 (the paper's ref. [25]).
 PACKING_FRACTIONS = {"cubic": math.pi / 4, "rlp": math.pi**2 / 12}
 
@@ -401,7 +407,7 @@ class PositionHistogram:
         return self.P.shape
 
 
-def position_histogram(xy, *, shape=(256, 256), px_per_mm: float = 2.14,
+def position_histogram(xy, *, shape=CAMERA_SHAPE, px_per_mm: float = CAMERA_PX_PER_MM,
                        centre_px=None) -> PositionHistogram:
     """Histogram positions on the camera pixel grid.
 

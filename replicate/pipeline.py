@@ -181,7 +181,8 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
         ``record``: :data:`analysis.RESULT_COLUMNS` + :data:`EXTRA_COLUMNS`;
         ``arrays``: ``t`` (T,), ``tracer_true_xy`` (T, 2) m, ``track_xy_mm``
         (T, 2) mm, ``P_sim_counts`` / ``P_cam_counts`` (256, 256) int,
-        ``final_pos/vel/omega`` (N, 3), ``t_end`` (1,).
+        ``final_pos/vel/omega`` (N, 3), ``t_end`` (1,), ``fcc_per_sphere`` (N,) Hz and
+        ``r_mean_per_sphere`` (N,) m.
     """
     import analysis
     import vision
@@ -246,4 +247,6 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
         "final_pos": final.pos, "final_vel": final.vel, "final_omega": final.omega,
         "t_end": np.array([t_end]),
     }
+    per_sphere = analysis.per_sphere_f_cc(pos, vel)   # the report's per-sphere f_cc figure (C2)
+    arrays["fcc_per_sphere"], arrays["r_mean_per_sphere"] = per_sphere.f_cc, per_sphere.r_mean_m
     return PointResult(rec, arrays)
