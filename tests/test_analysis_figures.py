@@ -103,3 +103,30 @@ def test_fig8_to_fig10_from_results_table():
     saved(fig10_kinetic_energy(sim_only, boundaries=None))
     with pytest.raises(ValueError, match="lacks column 'N'"):
         fig8_fcc(df.drop(columns="N"))
+
+
+def test_claims_figures_build_with_units():
+    from analysis.figures import fig_com_loop, fig_per_sphere_fcc, fig_rings, fig_single_sphere
+
+    rng = np.random.default_rng(2)
+    per = {n: (rng.uniform(0, 0.045, n), rng.normal(0, 0.05, n), 0) for n in (4, 45)}
+    fig = saved(fig_per_sphere_fcc(per))
+    assert "mean radius (mm)" in labels(fig) and "per-sphere $f_{cc}$ (Hz)" in labels(fig)
+    with pytest.raises(ValueError, match="empty"):
+        fig_per_sphere_fcc({})
+    n = np.array([10.0, 40.0, 60.0, 78.0])
+    df = pd.DataFrame({"N": n, "fcom": [1.5, 1.4, 0.9, 0.3], "fcom_err": 0.01,
+                       "fcom_loop": 1.5, "fcom_loop_err": 0.005,
+                       "com_loop_radius_m": [5e-3, 3e-3, 1e-3, 4e-4], "com_offset_m": 3e-4,
+                       "ring1_ratio": [0.8, 0.4, 0.2, 0.1], "ring1_r_m": 0.0446,
+                       "ring2_ratio": [np.nan, 0.7, 0.4, 0.2], "ring2_r_m": 0.036,
+                       "path_loop_fraction": [1.0, 0.9, 0.8, 0.6],
+                       "path_curvature_changes": [0.0, 2.0, 8.0, 17.0]})
+    fig = saved(fig_com_loop(df))
+    assert "centre-of-mass orbit (Hz)" in labels(fig)
+    fig = saved(fig_rings(df, formation_n=[40.0, 60.0]))
+    assert "trough / peak (ring from the wall)" in labels(fig)
+    t = np.arange(0, 20, 0.02)
+    fig = saved(fig_single_sphere(t, circle_path(t, 6.8e-3, 2 * math.pi * 1.5),
+                                  np.ones(29, bool), circle_radius=6.8e-3))
+    assert "|r| (mm)" in labels(fig)
