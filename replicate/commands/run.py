@@ -4,7 +4,8 @@ Without arguments: the embedded quick default (:data:`QUICK`), 24 N spread
 over 1…78 that cover the phases (rotation, reptation, rings, frozen), relax
 20 s, record 80 s, Gear6 at dt = 5e-5 s, one seed; a few minutes on a 2-core
 laptop. ``--full`` is the paper's protocol (:data:`FULL`): N = 1…78, relax
-20 s, record 100 s, dt = 5e-5 s, Gear6. Any option overrides either.
+20 s, record 100 s, dt = 5e-5 s, Gear6, three seeds per N (so that every error
+bar includes the scatter between runs). Any option overrides either.
 
 Output (``--out``, default ``runs/replicate``): ``results/`` (one checksummed
 file per N and seed), ``sweep.json`` and ``report/`` (``index.html``,
@@ -19,9 +20,11 @@ from __future__ import annotations
 QUICK = {"ns": (1, 2, 3, 4, 5, 7, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 57, 60, 63, 66, 70,
                 72, 75, 78),
          "relax": 20.0, "record": 80.0, "integrator": "gear6", "dt": 5.0e-5}
-#: The paper's protocol (Sec. II B; relax 20 s is our reading, see MODEL.md).
+#: The paper's protocol (Sec. II B; relax 20 s is our reading, see MODEL.md), three seeds
+#: per N: independent runs at one N scatter by 4-7x their within-run error bars
+#: (N = 70-78, docs/FINDINGS.md), and every N enters the fits of C1 and C8.
 FULL = {"ns": tuple(range(1, 79)), "relax": 20.0, "record": 100.0, "integrator": "gear6",
-        "dt": 5.0e-5}
+        "dt": 5.0e-5, "seeds": 3}
 
 
 def parse_ns(text: str) -> tuple:
@@ -51,13 +54,15 @@ def add_parser(subparsers):
     p = subparsers.add_parser("run", help="run the replication sweep and write its report",
                               description=__doc__)
     p.add_argument("--full", action="store_true",
-                   help="the paper's protocol: N = 1-78, relax 20 s, record 100 s, dt 5e-5, Gear6")
+                   help="the paper's protocol: N = 1-78, relax 20 s, record 100 s, dt 5e-5, Gear6, "
+                        "3 seeds per N")
     p.add_argument("--n", default=None, metavar="LIST",
                    help="N to run: a list '1,10,45' and/or ranges '1-78'")
     p.add_argument("--relax", type=float, default=None, metavar="S", help="relax time (s)")
     p.add_argument("--record", type=float, default=None, metavar="S", help="record time (s)")
-    p.add_argument("--seeds", type=int, default=1, metavar="K",
-                   help="independent runs per N (seeds 0..K-1 added to the scene's seed)")
+    p.add_argument("--seeds", type=int, default=None, metavar="K",
+                   help="independent runs per N (seeds 0..K-1 added to the scene's seed; "
+                        "default 1, --full 3)")
     p.add_argument("--integrator", choices=["gear6", "verlet"], default=None)
     p.add_argument("--dt", type=float, default=None, metavar="S", help="time step (s)")
     p.add_argument("--scene", default=None, metavar="TOML",
@@ -89,8 +94,9 @@ def build_spec(args):
 
     preset = FULL if args.full else QUICK
     base = Scene.load(args.scene) if args.scene else Scene()
-    if args.seeds < 1:
-        raise ValueError(f"--seeds {args.seeds}: must be >= 1")
+    seeds = args.seeds if args.seeds is not None else preset.get("seeds", 1)
+    if seeds < 1:
+        raise ValueError(f"--seeds {seeds}: must be >= 1")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: must be >= 1")
     ns = parse_ns(args.n) if args.n else tuple(preset["ns"])
@@ -102,7 +108,7 @@ def build_spec(args):
     }
     base = base.replace(**changes)
     s0 = base.run.seed
-    return SweepSpec(base.to_toml(), ns, tuple(s0 + k for k in range(args.seeds)),
+    return SweepSpec(base.to_toml(), ns, tuple(s0 + k for k in range(seeds)),
                      PipelineOptions(detector=args.detector), args.protocol)
 
 
