@@ -154,12 +154,16 @@ class PerSphere:
         :func:`robust_spread` of ``f_cc`` (Hz): the scatter between spheres.
     corr_r : float
         Pearson correlation of ``f_cc`` with ``r_mean_m`` (NaN for N < 3).
+    quantiles : tuple of float
+        The 2.5 %, 50 % and 97.5 % quantiles of ``f_cc`` (Hz): the central 95 %
+        of the spheres, the range one sphere (a tracer) is drawn from.
     """
 
     f_cc: np.ndarray
     r_mean_m: np.ndarray
     spread: float
     corr_r: float
+    quantiles: tuple = (math.nan, math.nan, math.nan)
 
 
 def per_sphere_f_cc(pos, vel, *, r_min: float = R_MIN_M) -> PerSphere:
@@ -188,7 +192,9 @@ def per_sphere_f_cc(pos, vel, *, r_min: float = R_MIN_M) -> PerSphere:
     good = np.isfinite(f)
     corr = (float(np.corrcoef(f[good], r_mean[good])[0, 1])
             if good.sum() >= 3 and np.std(f[good]) > 0 and np.std(r_mean[good]) > 0 else math.nan)
-    return PerSphere(f, r_mean, robust_spread(f), corr)
+    q = (tuple(float(x) for x in np.percentile(f[good], [2.5, 50.0, 97.5])) if good.any()
+         else (math.nan, math.nan, math.nan))
+    return PerSphere(f, r_mean, robust_spread(f), corr, q)
 
 
 #: A drive period holds a loop when the direction of motion turns by at least

@@ -24,6 +24,7 @@ Columns (SI: Hz, J, s, m; ``*_err`` one block-averaged standard error):
 ``com_offset_m``             rms distance of the running mean from the centre (m)
 ``fcc_sphere_spread``        robust spread of per-sphere f_cc (Hz; half the 16–84 % range)
 ``fcc_sphere_corr_r``        Pearson r of per-sphere f_cc with mean radius
+``fcc_sphere_q025, _median, _q975`` quantiles of per-sphere f_cc (Hz): the central 95 %
 ``fcc_tracer_sphere``        the tracer's own per-sphere f_cc (Eq. 6 term, Hz)
 ``ring<k>_ratio, ring<k>_r_m`` ring k from the wall (k = 1…6): trough/peak and radius
 ``n_rings_formed``           rings with trough/peak < FORMED_RATIO
@@ -92,7 +93,8 @@ RESULT_COLUMNS = (
     + [f"{q}_bias_{p}{e}" for q in ("ekin", "fcc") for p in BIAS_PARTS for e in ("", "_err")]
     + ["sigma_track_m", "ekin_noise_predicted",
        "fcm_all", "fcm_all_err", "fcom_loop", "fcom_loop_err", "com_loop_radius_m",
-       "com_offset_m", "fcc_sphere_spread", "fcc_sphere_corr_r", "fcc_tracer_sphere"]
+       "com_offset_m", "fcc_sphere_spread", "fcc_sphere_corr_r", "fcc_tracer_sphere",
+       "fcc_sphere_q025", "fcc_sphere_median", "fcc_sphere_q975"]
     + [f"ring{k}_{q}" for k in range(1, MAX_RINGS + 1) for q in ("ratio", "r_m")]
     + ["n_rings_formed", "path_loop_fraction", "path_curvature_changes",
        "n1_locked_fraction", "n1_first_locked_s", "n1_f_locked", "n1_f_wall",
@@ -120,7 +122,9 @@ def _orbit_columns(rec, notes, t, pos, vel, tracer_index, sphere_radius, dish_ra
     rec.update(com_loop_radius_m=loop.loop_radius_m, com_offset_m=loop.offset_rms_m)
     ps = per_sphere_f_cc(pos, vel)
     rec.update(fcc_sphere_spread=ps.spread, fcc_sphere_corr_r=ps.corr_r,
-               fcc_tracer_sphere=float(ps.f_cc[int(tracer_index)]))
+               fcc_tracer_sphere=float(ps.f_cc[int(tracer_index)]),
+               fcc_sphere_q025=ps.quantiles[0], fcc_sphere_median=ps.quantiles[1],
+               fcc_sphere_q975=ps.quantiles[2])
     rp = ring_profile(*radial_area_density(pos, dish_radius), sphere_radius=sphere_radius)
     for k in range(rp.n_rings):
         rec[f"ring{k + 1}_ratio"] = float(rp.ratio[k])

@@ -376,9 +376,9 @@ def _err_used(df, *cols) -> str:
 
 def _c2(df, pv):
     p = pv["C2"]
-    paper = (f"|f_cc^tracer − f_cc| ≤ {p['n_sigma']:g}σ for N > {p['above_n']}, σ with the "
-             "spread between spheres")
-    need = {"fcc", "fcc_tracer", "fcc_sphere_spread"}
+    paper = (f"f_cc^tracer within the central 95 % of per-sphere f_cc (± {p['n_sigma']:g}σ of "
+             f"its own error) for N > {p['above_n']}")
+    need = {"fcc", "fcc_tracer", "fcc_sphere_q025", "fcc_sphere_q975"}
     if not need <= set(df.columns):
         return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      "no camera-side or per-sphere f_cc")
@@ -387,29 +387,34 @@ def _c2(df, pv):
     if len(hi) == 0:
         return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"no N > {p['above_n']} in the sweep. " + p["not_tested"])
-    d = (hi["fcc_tracer"] - hi["fcc"]).to_numpy(float)
+    ft = hi["fcc_tracer"].to_numpy(float)
+    et = p["n_sigma"] * np.nan_to_num(hi["fcc_tracer_err"].to_numpy(float))
+    q_lo, q_hi = hi["fcc_sphere_q025"].to_numpy(float), hi["fcc_sphere_q975"].to_numpy(float)
+    inside = (ft + et >= q_lo) & (ft - et <= q_hi)
+    frac = float(np.mean(inside))
+    d = ft - hi["fcc"].to_numpy(float)
     spread = np.nan_to_num(hi["fcc_sphere_spread"].to_numpy(float))
-    s = np.sqrt(spread ** 2 + np.nan_to_num(hi["fcc_tracer_err"].to_numpy(float)) ** 2
-                + np.nan_to_num(hi["fcc_err"].to_numpy(float)) ** 2)
+    s = np.sqrt(spread ** 2 + (et / p["n_sigma"]) ** 2 + np.nan_to_num(hi["fcc_err"].to_numpy(float)) ** 2)
     z = np.abs(d) / np.where(s > 0, s, np.nan)
-    frac = float(np.mean(np.nan_to_num(z, nan=np.inf) <= p["n_sigma"]))
+    near_mean = float(np.mean(np.nan_to_num(z, nan=np.inf) <= p["n_sigma"]))
+    skew = (hi["fcc"] - hi["fcc_sphere_median"]).to_numpy(float) if "fcc_sphere_median" in hi else d * np.nan
+    k = int(np.nanargmax(np.abs(skew))) if np.isfinite(skew).any() else 0
     rms_hi = float(np.sqrt(np.mean(d ** 2)))
     rms_lo = (float(np.sqrt(np.mean((lo["fcc_tracer"] - lo["fcc"]).to_numpy(float) ** 2)))
               if len(lo) else math.nan)
-    worst = int(np.nanargmax(z)) if np.isfinite(z).any() else 0
-    corr = hi["fcc_sphere_corr_r"].to_numpy(float) if "fcc_sphere_corr_r" in hi else np.array([])
-    found = (f"{100 * frac:.0f} % of the {len(hi)} N > {p['above_n']} agree within "
-             f"{p['n_sigma']:g}σ; spread between spheres {np.nanmin(spread):.3f}…"
-             f"{np.nanmax(spread):.3f} Hz against the tracer's own error "
-             f"{np.nanmedian(hi['fcc_tracer_err']):.4f} Hz (median); worst N = "
-             f"{int(hi['N'].iloc[worst])}: {d[worst]:+.3f} Hz = {z[worst]:.1f}σ; per-sphere f_cc vs "
-             f"mean radius: median Pearson r {_fmt(float(np.nanmedian(corr)) if corr.size else math.nan, digits=2)}; "
-             f"rms(tracer − ensemble) = {rms_hi:.3f} Hz above, {_fmt(rms_lo)} Hz below (more "
-             f"scatter below: {'yes' if rms_lo > rms_hi else 'no'}). " + p["not_tested"])
+    out = hi["N"][~inside].astype(int).tolist()
+    found = (f"the tracer's f_cc lies within the central 95 % of the spheres' at {inside.sum()} of "
+             f"{len(hi)} N > {p['above_n']}" + (f" (outside at N = {', '.join(map(str, out))})" if out else "")
+             + f"; within {p['n_sigma']:g}σ of the ensemble mean (σ with the spread between spheres, "
+             f"{np.nanmin(spread):.3f}…{np.nanmax(spread):.3f} Hz) at {100 * near_mean:.0f} %; the "
+             f"mean is skewed off the median by up to {skew[k]:+.3f} Hz (N = {int(hi['N'].iloc[k])}: "
+             "spheres near the dish centre whose f_d loop encloses it wind at ≈ f_d and add ≈ f_d/N "
+             f"to Eq. (6)); rms(tracer − ensemble) = {rms_hi:.3f} Hz above, {_fmt(rms_lo)} Hz below "
+             f"(more scatter below: {'yes' if rms_lo > rms_hi else 'no'}). " + p["not_tested"])
     return Claim("C2", p["claim"], p["source"], paper, frac, math.nan, "fraction",
                  AGREES if frac >= p["min_fraction"] else DISAGREES, found,
-                 "spread of per-sphere f_cc (between spheres, ⊕ tracer and ensemble errors; "
-                 + _err_used(hi, "fcc", "fcc_tracer") + ")")
+                 "the distribution of per-sphere f_cc (between spheres) widened by the tracer's "
+                 "error; " + _err_used(hi, "fcc_tracer"))
 
 
 def _c3(df, pv):
@@ -552,9 +557,15 @@ def _c7(df, pv):
                  f" for N ≥ 63 (median); curvature sign changes per period "
                  f"{_fmt(med(36, 56, 'path_curvature_changes'), digits=2)} and "
                  f"{_fmt(med(63, 78, 'path_curvature_changes'), digits=2)} (reported, not tested).")
+    from analysis import ring_formation_n
+
+    as_peak = ring_formation_n(ns, ratios, formed_ratio=1.0)   # any dip: a ring ln G shows
+    peak_all = float(np.nanmax(as_peak)) if np.isfinite(as_peak).any() else math.nan
     found = (f"formation N from the wall inward: {'; '.join(parts)}; {k_rings} rings formed at "
              f"N = {int(ns.max())}, all from N = {_fmt(n_all)} on; outer first: "
-             f"{'yes' if outer_first else 'no'}; E_kin({p['frozen_n']})/max = {frac:.2f}." + shape)
+             f"{'yes' if outer_first else 'no'}; counted as peaks with any dip between them "
+             f"(what a grey-level ln G shows), all {int(np.isfinite(as_peak).sum())} from N = "
+             f"{_fmt(peak_all)} on; E_kin({p['frozen_n']})/max = {frac:.2f}." + shape)
     return Claim("C7", p["claim"], p["source"], paper, n_all, math.nan, "N (all rings formed)",
                  AGREES if ok else DISAGREES, found,
                  "none (a threshold on each N's mean profile; seeds averaged)")

@@ -114,6 +114,10 @@ def test_per_sphere_f_cc_of_spheres_on_circles_and_their_spread():
     # uniform values on [a, b]: the 16-84 % half-range is 0.683 (b - a) / 2
     span = freqs.max() - freqs.min()
     assert ps.spread == pytest.approx(0.6827 * span / 2, rel=0.03)
+    # 41 equally spaced values: the 2.5 / 50 / 97.5 % quantiles (linear interpolation)
+    lo = freqs.min()
+    np.testing.assert_allclose(ps.quantiles, [lo + 0.025 * span, lo + 0.5 * span,
+                                              lo + 0.975 * span], rtol=1e-9)
 
 
 def test_path_shape_circle_has_a_loop_every_period_and_no_curvature_change():

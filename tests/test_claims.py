@@ -48,6 +48,8 @@ def agreeing_table() -> pd.DataFrame:
                    fhyp_rlp=f_hyp(n, "rlp"), ekin=e, ekin_err=1e-10,
                    fcc_tracer=fcc + sign * 1.0 * spread, fcc_tracer_err=0.004,
                    fcc_sphere_spread=spread, fcc_sphere_corr_r=-0.8,
+                   fcc_sphere_q025=fcc - 2 * spread, fcc_sphere_median=fcc,
+                   fcc_sphere_q975=fcc + 2 * spread,
                    ekin_tracer=1.2 * e, ekin_tracer_err=1e-9,
                    centre_density_ratio=0.1 if n == 1 else 0.9,
                    r95_m=0.04 if n == 1 else 0.01 + 0.0005 * (n - 3),
@@ -114,11 +116,21 @@ def test_earlier_readings_are_kept_beside_the_new(claims):
         assert good[cid].earlier_verdict == "" and good[cid].changed == ""
 
 
-def test_c2_uses_the_spread_between_spheres():
+def test_c2_uses_the_distribution_between_spheres():
     df = agreeing_table()
-    df["fcc_sphere_spread"] = 0.0       # the tracer 1 spread off with no spread: 12 sigma off
+    # spheres all within 0.01 Hz of the mean: the tracer, 0.05 Hz off, is outside them
+    df["fcc_sphere_q025"] = df["fcc"] - 0.01
+    df["fcc_sphere_q975"] = df["fcc"] + 0.01
     got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
     assert got["C2"].verdict == DISAGREES
+    # a skewed distribution: the tracer sits with the bulk of the spheres, the mean does not
+    df = agreeing_table()
+    df["fcc_tracer"] = df["fcc"] - 0.03
+    df["fcc_sphere_median"] = df["fcc"] - 0.03
+    df["fcc_sphere_q025"] = df["fcc"] - 0.04
+    df["fcc_sphere_spread"] = 0.005
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C2"].verdict == AGREES and "skewed" in got["C2"].found
 
 
 def test_c3_rotation_mode_excludes_the_sign_change():
