@@ -209,6 +209,28 @@ def failure_paragraph(claim, table: pd.DataFrame, scene) -> tuple[str, str, str]
                 claim.found + ". Where N = 1 spent the record in the wall state, P is not "
                 "annular; the locked state's circle is.", fig)
     if cid == "C7":
+        from analysis import ring_formation_n
+
+        from replicate.claims import load_paper_values, ring_formation
+
+        p = load_paper_values()["C7"]
+        limit = p["rings_above_n"] + p["tolerance_n"]
+        ns, form, ratios = ring_formation(table) if len(table) else (None, np.empty(0), None)
+        if form.size and np.isfinite(form).any():
+            late = [f"ring {k + 1} at N = {form[k]:g}" for k in range(form.size)
+                    if np.isfinite(form[k]) and form[k] > limit]
+            as_peak = ring_formation_n(ns, ratios, formed_ratio=1.0)
+            peak_all = float(np.nanmax(as_peak)) if np.isfinite(as_peak).any() else math.nan
+            if late and np.isfinite(peak_all) and peak_all <= limit:
+                return ("paper's wording",
+                        "With 'formed' read as the density dipping below half the ring's peak on "
+                        f"both sides, {', '.join(late)} form later than N = {limit}; as peaks with "
+                        f"any dip between them every ring is there from N = {peak_all:g} on, which "
+                        "is what the grey-level ln G of Fig. 7 shows. The paper gives no contrast "
+                        "for 'formed'; the outer rings do form first. " + claim.found, fig)
+            if late:
+                return ("model", f"The inner rings form late ({', '.join(late)}), even counted "
+                        "as peaks with any dip. " + claim.found, fig)
         return ("model", claim.found, fig)
     if cid == "C8":
         return ("paper's wording" if "reduced χ²" in claim.found else "model",
