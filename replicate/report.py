@@ -224,10 +224,12 @@ def failure_paragraph(claim, table: pd.DataFrame, scene) -> tuple[str, str, str]
             if late and np.isfinite(peak_all) and peak_all <= limit:
                 return ("paper's wording",
                         "With 'formed' read as the density dipping below half the ring's peak on "
-                        f"both sides, {', '.join(late)} form later than N = {limit}; as peaks with "
-                        f"any dip between them every ring is there from N = {peak_all:g} on, which "
-                        "is what the grey-level ln G of Fig. 7 shows. The paper gives no contrast "
-                        "for 'formed'; the outer rings do form first. " + claim.found, fig)
+                        f"both sides, {', '.join(late)} form later than N = {limit}; read as a "
+                        f"peak with any dip, every ring is there from N = {peak_all:g} on. The "
+                        "rings sharpen gradually and from the wall inward (outer first, as the "
+                        "paper says), so the N at which 'all rings are formed' depends on a "
+                        "contrast the paper does not give; between the two readings lies the "
+                        "paper's N = 57. " + claim.found, fig)
             if late:
                 return ("model", f"The inner rings form late ({', '.join(late)}), even counted "
                         "as peaks with any dip. " + claim.found, fig)
