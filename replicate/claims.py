@@ -39,6 +39,8 @@ PAPER_VALUES_RESOURCE = ("replicate", "data/paper_values.toml")
 # what each kind of error bar is called in the table
 ERR_BLOCK = "within-run (block average)"
 ERR_SEEDS = "scatter between seeds (sd/sqrt K)"
+#: Other contrasts for C7's 'formed', whose formation N the claim reports beside the test's.
+RING_CONTRAST_READINGS = (0.7, 0.9)
 
 
 @dataclass(frozen=True)
@@ -559,13 +561,15 @@ def _c7(df, pv):
                  f"{_fmt(med(63, 78, 'path_curvature_changes'), digits=2)} (reported, not tested).")
     from analysis import ring_formation_n
 
-    as_peak = ring_formation_n(ns, ratios, formed_ratio=1.0)   # any dip: a ring ln G shows
-    peak_all = float(np.nanmax(as_peak)) if np.isfinite(as_peak).any() else math.nan
+    # how the answer depends on the contrast read into 'formed' (reported, not tested)
+    others = []
+    for q in RING_CONTRAST_READINGS:
+        f_q = ring_formation_n(ns, ratios, formed_ratio=q)
+        others.append(f"< {q:g}: N = {_fmt(float(np.nanmax(f_q)) if np.isfinite(f_q).any() else math.nan)}")
     found = (f"formation N from the wall inward: {'; '.join(parts)}; {k_rings} rings formed at "
              f"N = {int(ns.max())}, all from N = {_fmt(n_all)} on; outer first: "
-             f"{'yes' if outer_first else 'no'}; counted as peaks with any dip between them "
-             f"(what a grey-level ln G shows), all {int(np.isfinite(as_peak).sum())} from N = "
-             f"{_fmt(peak_all)} on; E_kin({p['frozen_n']})/max = {frac:.2f}." + shape)
+             f"{'yes' if outer_first else 'no'}; all rings formed with trough/peak "
+             f"{', '.join(others)}; E_kin({p['frozen_n']})/max = {frac:.2f}." + shape)
     return Claim("C7", p["claim"], p["source"], paper, n_all, math.nan, "N (all rings formed)",
                  AGREES if ok else DISAGREES, found,
                  "none (a threshold on each N's mean profile; seeds averaged)")

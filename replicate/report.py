@@ -211,7 +211,7 @@ def failure_paragraph(claim, table: pd.DataFrame, scene) -> tuple[str, str, str]
     if cid == "C7":
         from analysis import ring_formation_n
 
-        from replicate.claims import load_paper_values, ring_formation
+        from replicate.claims import RING_CONTRAST_READINGS, load_paper_values, ring_formation
 
         p = load_paper_values()["C7"]
         limit = p["rings_above_n"] + p["tolerance_n"]
@@ -219,17 +219,17 @@ def failure_paragraph(claim, table: pd.DataFrame, scene) -> tuple[str, str, str]
         if form.size and np.isfinite(form).any():
             late = [f"ring {k + 1} at N = {form[k]:g}" for k in range(form.size)
                     if np.isfinite(form[k]) and form[k] > limit]
-            as_peak = ring_formation_n(ns, ratios, formed_ratio=1.0)
-            peak_all = float(np.nanmax(as_peak)) if np.isfinite(as_peak).any() else math.nan
-            if late and np.isfinite(peak_all) and peak_all <= limit:
+            lenient = max(RING_CONTRAST_READINGS)
+            f_len = ring_formation_n(ns, ratios, formed_ratio=lenient)
+            n_len = float(np.nanmax(f_len)) if np.isfinite(f_len).any() else math.nan
+            if late and np.isfinite(n_len) and n_len <= limit:
                 return ("paper's wording",
                         "With 'formed' read as the density dipping below half the ring's peak on "
-                        f"both sides, {', '.join(late)} form later than N = {limit}; read as a "
-                        f"peak with any dip, every ring is there from N = {peak_all:g} on. The "
-                        "rings sharpen gradually and from the wall inward (outer first, as the "
-                        "paper says), so the N at which 'all rings are formed' depends on a "
-                        "contrast the paper does not give; between the two readings lies the "
-                        "paper's N = 57. " + claim.found, fig)
+                        f"both sides, {', '.join(late)} form later than N = {limit}; with a dip "
+                        f"to {lenient:g} of the peak every ring is formed from N = {n_len:g} on. "
+                        "The rings sharpen gradually and from the wall inward (outer first, as "
+                        "the paper says), so the N at which 'all rings are formed' depends on a "
+                        "contrast the paper does not give. " + claim.found, fig)
             if late:
                 return ("model", f"The inner rings form late ({', '.join(late)}), even counted "
                         "as peaks with any dip. " + claim.found, fig)

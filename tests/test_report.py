@@ -33,11 +33,11 @@ def test_every_claim_gets_a_cause_and_a_figure():
 
 def test_c7_late_inner_rings_that_show_as_peaks_blame_the_wording():
     ns = [40.0, 50.0, 57.0, 60.0, 66.0, 75.0, 78.0]
-    # ring 1 sharp from 50; ring 2 dips below half its peak only from 75, but is a peak from 57
+    # ring 1 sharp from 50; ring 2 dips below half its peak only from 75, to 0.9 of it from 57
     table = pd.DataFrame({"N": ns, "ring1_ratio": [0.7, 0.3, 0.2, 0.2, 0.1, 0.1, 0.1],
-                          "ring2_ratio": [float("nan"), float("nan"), 0.8, 0.7, 0.6, 0.4, 0.3]})
+                          "ring2_ratio": [float("nan"), float("nan"), 0.85, 0.7, 0.6, 0.4, 0.3]})
     cause, text, fig = failure_paragraph(claim("C7", "found"), table, Scene())
     assert cause == "paper's wording" and "ring 2 at N = 75" in text and fig == "rings"
-    table.loc[table["N"] < 75, "ring2_ratio"] = float("nan")   # not even a peak before 75
+    table.loc[table["N"] < 75, "ring2_ratio"] = 0.95   # hardly a dip before 75
     cause, text, fig = failure_paragraph(claim("C7", "found"), table, Scene())
     assert cause == "model"
