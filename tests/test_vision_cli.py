@@ -50,7 +50,7 @@ def test_render_then_track(tmp_path, run_file, capsys):
     text = capsys.readouterr().out
     assert "calibration: dish centre" in text
     df, gt = pd.read_csv(out), pd.read_csv(truth)
-    assert list(df.columns) == ["frame", "x", "y", "t_s", "x_mm", "y_mm", "found"]
+    assert list(df.columns) == ["frame", "x", "y", "t_s", "x_mm", "y_mm", "found", "ambiguous"]
     assert df["found"].all() and len(df) == 25
     # MJPG + blur + noise: measured max 0.033 mm (0.07 px); bound 0.15 mm (0.3 px).
     assert np.abs(df["x_mm"] - pos[:, 1, 0] * 1000).max() < 0.15

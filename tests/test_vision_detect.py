@@ -86,7 +86,7 @@ def test_paper_literal_eq1_half_pixel_bias():
     # biased by +1/2 px; lines are scanned bottom -> top, so y_c by -1/2 row
     # (upwards). Measured +0.51, -0.49 px on the frames away from the wall.
     lit = errors("paper-literal", "clean")[~AT_WALL]
-    faithful = errors("paper", "clean")[~AT_WALL]
+    faithful = errors("paper-plain", "clean")[~AT_WALL]
     assert lit[:, 0].mean() == pytest.approx(0.5, abs=0.1)
     assert lit[:, 1].mean() == pytest.approx(-0.5, abs=0.1)
     np.testing.assert_allclose(lit - faithful, np.broadcast_to([0.5, -0.5], lit.shape), atol=1e-9)
@@ -116,7 +116,8 @@ def test_opencv_reference():
 
 
 @pytest.mark.parametrize("detector,effects", [
-    ("paper", {}),  # the paper's detector takes any dark speck for the tracer
+    ("paper-plain", {}),  # the paper's rule as stated takes any dark speck for the tracer
+    ("paper", dict(dust=30, outline_depth=25.0, noise_sigma=3.0, illumination=0.2)),
     ("improved", dict(dust=30, outline_depth=25.0, noise_sigma=3.0, illumination=0.2)),
     ("opencv", dict(dust=30, outline_depth=25.0, noise_sigma=3.0, illumination=0.2)),
 ])

@@ -2,7 +2,7 @@
 
 Data flow (docs/CONTRIBUTING.md): positions over time (m, dish frame) ->
 ``render_frames`` -> uint8 frames, streamed -> ``track_frames`` -> a Track
-DataFrame (``frame, x, y, t_s, x_mm, y_mm, found``). This package never
+DataFrame (``frame, x, y, t_s, x_mm, y_mm, found, ambiguous``). This package never
 imports ``sim``, ``analysis`` or ``replicate``.
 
 Public API
@@ -20,8 +20,9 @@ track_frames(frames, detector="improved", calibration=None,
     the Track; the calibration used is in df.attrs["calibration"].
 Calibration(cx, cy, px_per_mm, dish_radius_px, ...), calibrate(frames, ...)
     dish centre and scale from the dark ring, with user overrides.
-detect_paper, detect_improved, detect_opencv, detect_trackpy, DETECTORS
-    one frame -> (x, y) px or (NaN, NaN).
+detect_paper, detect_paper_plain, detect_paper_literal, detect_improved,
+detect_opencv, detect_skimage, detect_trackpy, DETECTORS (vision.detectors)
+    one frame -> (x, y) px or (NaN, NaN); DETECTOR_STATUS -> (x, y, status).
 open_frames(path) -> FrameSequence; VideoReader, ImageSequenceReader,
 SyntheticVideo, ArrayFrames: one frame-sequence interface (len, get_frame,
 frame_shape, pixel_type, iteration, frame_interval_s) for real video,
@@ -33,7 +34,8 @@ bench_track(...) -> DataFrame (in vision.bench; the accuracy-vs-time benchmark).
 
 from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frame, render_frames, tracer_truth_px
-from .detect import DETECTORS, detect_improved, detect_opencv, detect_paper, detect_trackpy
+from .detectors import (DETECTOR_STATUS, DETECTORS, detect_improved, detect_opencv, detect_paper,
+                         detect_paper_literal, detect_paper_plain, detect_skimage, detect_trackpy)
 from .io import (ArrayFrames, FrameSequence, ImageSequenceReader, SyntheticVideo, VideoReader,
                  open_frames, write_video)
 from .synthetic import random_scenes
@@ -42,7 +44,8 @@ from .track import TRACK_COLUMNS, track_frames
 __all__ = [
     "Camera", "render_frames", "render_frame", "tracer_truth_px",
     "Calibration", "calibrate",
-    "DETECTORS", "detect_paper", "detect_improved", "detect_opencv", "detect_trackpy",
+    "DETECTORS", "DETECTOR_STATUS", "detect_paper", "detect_paper_plain", "detect_paper_literal",
+    "detect_improved", "detect_opencv", "detect_skimage", "detect_trackpy",
     "FrameSequence", "ArrayFrames", "SyntheticVideo", "VideoReader", "ImageSequenceReader",
     "open_frames", "write_video",
     "random_scenes", "track_frames", "TRACK_COLUMNS",

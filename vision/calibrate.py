@@ -2,16 +2,21 @@
 
 The dish wall is a thick dark ring around a light floor. ``calibrate`` finds
 the floor as the largest light region that does not touch the image border,
-then refines its rim to sub-pixel accuracy along radial profiles (the crossing
-of the mid-level between floor and wall) and fits a circle to the rim points
-with outlier rejection (a tracer or a dark speck at the wall only removes a
-few rays). px/mm follows from the known dish radius R = 50 mm. Any of centre,
-radius or scale can be given by the user instead.
+then refines its rim to sub-pixel accuracy along radial profiles (the steepest
+descent from floor to wall) and fits an ellipse to the rim points with
+scikit-image's ``EllipseModel`` inside ``ransac`` (a tracer or a dark speck at
+the wall only removes a few rays; a tilted camera sees the dish as an
+ellipse). The centre's and scale's uncertainty is the spread of bootstrap
+refits. px/mm follows from the known dish radius R = 50 mm. Any of centre,
+radius or scale can be given by the user instead; ``Calibration.save`` /
+``Calibration.load`` keep one for reuse.
 
 Public API
 ----------
 Calibration
-    Frozen: cx, cy (dish centre px), px_per_mm, dish_radius_px, source.
+    Frozen: cx, cy (dish centre px), px_per_mm, dish_radius_px, source,
+    axis_ratio, ellipse_angle_rad, sigma_*, frame_shape; to_mm, to_px,
+    check_frame, save, load.
 calibrate(frames, dish_radius_mm=50.0, center_px=None, px_per_mm=None,
           dish_radius_px=None, sphere_radius_mm=5.0) -> Calibration
 """
@@ -30,19 +35,35 @@ __all__ = ["Calibration", "calibrate"]
 class Calibration:
     """Image geometry of the dish.
 
+    The dish's inner rim is an ellipse in the image (a circle when the camera
+    looks straight down): semi-major axis ``dish_radius_px`` at angle
+    ``ellipse_angle_rad`` from the image x axis (towards +y, down), semi-minor
+    axis ``axis_ratio * dish_radius_px``. Positions map between the dish
+    plane and the image by the affine map that takes the dish's circle to
+    that ellipse:
+
+        p_px = c + px_per_mm * A (x_mm, -y_mm),   A = Rot(angle) diag(1, q) Rot(-angle).
+
     Attributes
     ----------
     cx, cy : float
         Dish centre in px (x = column, y = row down).
     px_per_mm : float
-        Image scale.
+        Image scale along the major axis.
     dish_radius_px : float
-        Inner radius of the wall ring in px.
+        Inner radius (semi-major axis) of the wall ring in px.
     sphere_radius_mm, dish_radius_mm : float
         Physical sizes used to derive px sizes (r_p = 5 mm, R = 50 mm).
     source : str
         How it was obtained: "ring" (from the image), "user", "camera",
-        or a mix such as "ring+user".
+        "file", or a mix such as "ring+user".
+    axis_ratio, ellipse_angle_rad : float
+        q = minor / major axis (1 = circle) and the major axis' angle.
+    sigma_cx_px, sigma_cy_px, sigma_px_per_mm : float
+        1-sigma uncertainty of the centre and scale (NaN = not estimated).
+    frame_shape : (int, int) or None
+        (height, width) of the frames it was made from; frames of another
+        size are refused (``check_frame``).
     """
 
     cx: float
@@ -52,15 +73,26 @@ class Calibration:
     sphere_radius_mm: float = 5.0
     dish_radius_mm: float = 50.0
     source: str = "user"
+    axis_ratio: float = 1.0
+    ellipse_angle_rad: float = 0.0
+    sigma_cx_px: float = float("nan")
+    sigma_cy_px: float = float("nan")
+    sigma_px_per_mm: float = float("nan")
+    frame_shape: tuple[int, int] | None = None
 
     def __post_init__(self):
-        for f in ("cx", "cy"):
+        for f in ("cx", "cy", "ellipse_angle_rad"):
             if not math.isfinite(getattr(self, f)):
-                raise ValueError(f"Calibration.{f} = {getattr(self, f)!r}; allowed: a finite px value")
+                raise ValueError(f"Calibration.{f} = {getattr(self, f)!r}; allowed: a finite value")
         for f in ("px_per_mm", "dish_radius_px", "sphere_radius_mm", "dish_radius_mm"):
             v = getattr(self, f)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"Calibration.{f} = {v!r}; allowed: a finite number > 0")
+        if not (0.5 <= self.axis_ratio <= 1.0):
+            raise ValueError(f"Calibration.axis_ratio = {self.axis_ratio!r}; allowed: 0.5 .. 1 "
+                             "(minor / major axis of the dish's image)")
+        if self.frame_shape is not None:
+            object.__setattr__(self, "frame_shape", tuple(int(v) for v in self.frame_shape))
 
     @property
     def sphere_radius_px(self) -> float:
@@ -70,24 +102,87 @@ class Calibration:
     def from_camera(cls, camera) -> "Calibration":
         """The exact calibration of a synthetic ``vision.Camera``."""
         return cls(camera.cx, camera.cy, camera.px_per_mm, camera.dish_radius_px,
-                   camera.sphere_radius_mm, camera.dish_radius_mm, "camera")
+                   camera.sphere_radius_mm, camera.dish_radius_mm, "camera",
+                   frame_shape=(camera.height, camera.width))
+
+    def _affine(self):
+        c, s = math.cos(self.ellipse_angle_rad), math.sin(self.ellipse_angle_rad)
+        rot = np.array([[c, -s], [s, c]])
+        return self.px_per_mm * rot @ np.diag([1.0, self.axis_ratio]) @ rot.T
 
     def to_mm(self, x_px, y_px):
         """Image px -> (x_mm, y_mm) relative to the dish centre, y up."""
         x_px = np.asarray(x_px, dtype=float)
         y_px = np.asarray(y_px, dtype=float)
-        return (x_px - self.cx) / self.px_per_mm, (self.cy - y_px) / self.px_per_mm
+        if self.axis_ratio == 1.0:
+            return (x_px - self.cx) / self.px_per_mm, (self.cy - y_px) / self.px_per_mm
+        inv = np.linalg.inv(self._affine())
+        dx, dy = x_px - self.cx, y_px - self.cy
+        return inv[0, 0] * dx + inv[0, 1] * dy, -(inv[1, 0] * dx + inv[1, 1] * dy)
 
     def to_px(self, x_mm, y_mm):
         """(x_mm, y_mm) relative to the dish centre -> image px."""
         x_mm = np.asarray(x_mm, dtype=float)
         y_mm = np.asarray(y_mm, dtype=float)
-        return self.cx + x_mm * self.px_per_mm, self.cy - y_mm * self.px_per_mm
+        if self.axis_ratio == 1.0:
+            return self.cx + x_mm * self.px_per_mm, self.cy - y_mm * self.px_per_mm
+        a = self._affine()
+        return (self.cx + a[0, 0] * x_mm - a[0, 1] * y_mm,
+                self.cy + a[1, 0] * x_mm - a[1, 1] * y_mm)
+
+    def check_frame(self, shape) -> None:
+        """Refuse a frame whose size differs from the calibration's frames."""
+        shape = tuple(int(v) for v in shape[:2])
+        if self.frame_shape is not None and shape != self.frame_shape:
+            raise ValueError(f"frame size {shape[1]} x {shape[0]} px does not match the "
+                             f"calibration's {self.frame_shape[1]} x {self.frame_shape[0]} px; "
+                             "allowed: frames of one size (recalibrate for the others)")
 
     def describe(self) -> str:
-        return (f"dish centre ({self.cx:.2f}, {self.cy:.2f}) px, radius "
-                f"{self.dish_radius_px:.2f} px, {self.px_per_mm:.4f} px/mm "
-                f"(R = {self.dish_radius_mm:g} mm; source: {self.source})")
+        text = (f"dish centre ({self.cx:.2f}, {self.cy:.2f}) px, radius "
+                f"{self.dish_radius_px:.2f} px, {self.px_per_mm:.4f} px/mm")
+        if math.isfinite(self.sigma_cx_px):
+            text += (f" (+- {max(self.sigma_cx_px, self.sigma_cy_px):.3f} px, "
+                     f"+- {self.sigma_px_per_mm:.4f} px/mm)")
+        if self.axis_ratio != 1.0:
+            text += (f", ellipse axis ratio {self.axis_ratio:.4f} at "
+                     f"{math.degrees(self.ellipse_angle_rad):.1f} deg")
+        return text + f" (R = {self.dish_radius_mm:g} mm; source: {self.source})"
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["frame_shape"] = list(self.frame_shape) if self.frame_shape else None
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
+
+    def save(self, path) -> None:
+        """Write the calibration as JSON (``Calibration.load`` reads it back)."""
+        import json
+
+        with open(path, "w") as f:
+            json.dump(self.to_dict(), f, indent=2)
+
+    @classmethod
+    def load(cls, path) -> "Calibration":
+        """Read a calibration written by ``save`` (or by ``replicate track``)."""
+        import json
+        from pathlib import Path
+
+        p = Path(path)
+        if not p.exists():
+            raise FileNotFoundError(f"no such calibration file: {p}")
+        try:
+            d = json.loads(p.read_text())
+        except ValueError as exc:
+            raise ValueError(f"calibration file {p} is not JSON: {exc}") from None
+        fields = {f.name for f in dataclasses.fields(cls)}
+        missing = [k for k in ("cx", "cy", "px_per_mm", "dish_radius_px") if k not in d]
+        if missing:
+            raise ValueError(f"calibration file {p} lacks {missing}; allowed: a file written "
+                             "by Calibration.save or replicate track")
+        kw = {k: (float("nan") if v is None and k.startswith("sigma") else v)
+              for k, v in d.items() if k in fields}
+        kw["source"] = "file"
+        return cls(**kw)
 
 
 def _grey(frame) -> np.ndarray:
@@ -101,19 +196,21 @@ def _grey(frame) -> np.ndarray:
     return a
 
 
-def _fit_circle(x, y):
-    """Algebraic (Kasa) least-squares circle: (cx, cy, r)."""
-    a = np.column_stack([x, y, np.ones_like(x)])
-    b = x * x + y * y
-    sol, *_ = np.linalg.lstsq(a, b, rcond=None)
-    cx, cy = sol[0] / 2, sol[1] / 2
-    return cx, cy, math.sqrt(sol[2] + cx * cx + cy * cy)
+def _rim_points(img: np.ndarray, n_rays: int = 360):
+    """Sub-pixel points on the dish's inner rim, and a first centre and radius.
 
-
-def _ring_from_image(img: np.ndarray, n_rays: int = 360):
+    The floor is the largest light region that does not touch the image
+    border; from its centroid, radial profiles (bilinear, every 0.25 px)
+    cross the rim; the rim point is the steepest descent from floor to wall
+    (sub-pixel by a parabola through the gradient's peak), which a shadow's
+    gentle ramp on the floor does not move.
+    """
     import cv2
 
-    u8 = img if img.dtype == np.uint8 else cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    if img.dtype == np.uint8:
+        u8 = img
+    else:
+        u8 = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
     h, w = u8.shape
     level, bright = cv2.threshold(u8, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(bright, connectivity=4)
@@ -135,39 +232,82 @@ def _ring_from_image(img: np.ndarray, n_rays: int = 360):
     cx0, cy0 = m["m10"] / m["m00"], m["m01"] / m["m00"]
     r0 = math.sqrt(m["m00"] / math.pi)
 
-    # Radial profiles across the rim, bilinear samples every 0.25 px.
+    half = max(8.0, 0.1 * r0)
+    step = 0.25
     phi = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
-    rad = np.arange(max(r0 - 8, 1), r0 + 8, 0.25)
+    rad = np.arange(max(r0 - half, 1), r0 + half, step)
     px = (cx0 + np.cos(phi)[:, None] * rad[None, :]).astype(np.float32)
     py = (cy0 + np.sin(phi)[:, None] * rad[None, :]).astype(np.float32)
     prof = cv2.remap(img.astype(np.float32), px, py, cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_REPLICATE)
+    # smooth over 1 px along the ray so that noise does not pick the peak
+    prof = cv2.GaussianBlur(prof, (0, 0), sigmaX=4.0 / 2, sigmaY=1e-3,
+                            borderType=cv2.BORDER_REPLICATE)
     floor = np.median(prof[:, : len(rad) // 4], axis=1)
     wall = np.min(prof[:, len(rad) // 2:], axis=1)
-    mid = 0.5 * (floor + wall)
+    grad = -np.diff(prof, axis=1)  # positive where light -> dark outwards
     ex, ey = [], []
     for k in range(n_rays):
-        below = np.nonzero(prof[k] < mid[k])[0]
-        if len(below) == 0 or below[0] == 0 or floor[k] - wall[k] < 10:
+        if floor[k] - wall[k] < 10:
             continue
-        j = below[0]
-        v0, v1 = prof[k, j - 1], prof[k, j]
-        rr = rad[j - 1] + 0.25 * (v0 - mid[k]) / (v0 - v1)
+        # the first strong descent outwards: the rim (not a dark sphere inside)
+        g = grad[k]
+        strong = np.nonzero(g > 0.5 * g.max())[0]
+        if len(strong) == 0:
+            continue
+        j = strong[0]
+        while j + 1 < len(g) and g[j + 1] >= g[j]:
+            j += 1
+        if j == 0 or j + 1 >= len(g):
+            continue
+        g0, g1, g2 = g[j - 1], g[j], g[j + 1]
+        den = g0 - 2 * g1 + g2
+        off = 0.5 * (g0 - g2) / den if den < 0 else 0.0
+        rr = rad[0] + (j + 0.5 + off) * step
         ex.append(cx0 + rr * math.cos(phi[k]))
         ey.append(cy0 + rr * math.sin(phi[k]))
     ex, ey = np.array(ex), np.array(ey)
     if len(ex) < 20:
         raise ValueError("no dish found: the dark ring's rim could not be traced")
-    keep = np.ones(len(ex), bool)
-    for _ in range(5):
-        cx, cy, r = _fit_circle(ex[keep], ey[keep])
-        res = np.hypot(ex - cx, ey - cy) - r
-        mad = np.median(np.abs(res[keep]))
-        new_keep = np.abs(res) < max(4 * 1.4826 * mad, 0.3)
-        if new_keep.sum() < 20 or np.array_equal(new_keep, keep):
-            break
-        keep = new_keep
-    return cx, cy, r
+    return ex, ey
+
+
+def _fit_ellipse(ex, ey, seed: int = 0, n_boot: int = 30):
+    """Ellipse through the rim points: skimage ``EllipseModel`` inside ``ransac``
+    (a tracer or a speck at the wall only removes a few rays), then refit on
+    the inliers; the uncertainty is the spread of refits on bootstrap
+    resamples of the inliers.
+
+    Returns (cx, cy, a, q, theta, sigma_cx, sigma_cy, sigma_a) with a the
+    semi-major axis, q = b / a and theta the major axis' angle.
+    """
+    from skimage.measure import EllipseModel, ransac
+
+    pts = np.column_stack([ex, ey])
+    model, inliers = ransac(pts, EllipseModel, min_samples=5, residual_threshold=0.6,
+                            max_trials=200, rng=seed)
+    if model is None or inliers is None or inliers.sum() < 20:
+        raise ValueError("no dish found: the rim points do not lie on an ellipse")
+    good = pts[inliers]
+
+    def fit(p):
+        m = EllipseModel.from_estimate(p)
+        if not m:
+            return None
+        (xc, yc), (a, b), th = m.center, m.axis_lengths, m.theta
+        if b > a:
+            a, b, th = b, a, th + math.pi / 2
+        th = (th + math.pi / 2) % math.pi - math.pi / 2
+        return xc, yc, a, b / a, th
+
+    best = fit(good)
+    if best is None:
+        raise ValueError("no dish found: the rim points do not lie on an ellipse")
+    rng = np.random.default_rng(seed)
+    boots = [fit(good[rng.integers(0, len(good), len(good))]) for _ in range(n_boot)]
+    boots = np.array([b for b in boots if b is not None])
+    sx, sy, sa = (np.std(boots[:, i], ddof=1) for i in range(3))
+    return best + (float(sx), float(sy), float(sa))
 
 
 def calibrate(frames, dish_radius_mm: float = 50.0, center_px=None, px_per_mm=None,
@@ -195,9 +335,11 @@ def calibrate(frames, dish_radius_mm: float = 50.0, center_px=None, px_per_mm=No
     if center_px is not None and (px_per_mm is not None or dish_radius_px is not None):
         if px_per_mm is None:
             px_per_mm = dish_radius_px / dish_radius_mm
+        shape = np.shape(frames)
         return Calibration(float(center_px[0]), float(center_px[1]), float(px_per_mm),
                            float(dish_radius_px or px_per_mm * dish_radius_mm),
-                           sphere_radius_mm, dish_radius_mm, "user")
+                           sphere_radius_mm, dish_radius_mm, "user",
+                           frame_shape=tuple(shape) if len(shape) == 2 else None)
     arr = np.asarray(frames) if not isinstance(frames, (list, tuple)) else None
     if arr is not None and (arr.ndim == 2 or (arr.ndim == 3 and arr.shape[2] in (3, 4))):
         img = _grey(arr)
@@ -206,16 +348,24 @@ def calibrate(frames, dish_radius_mm: float = 50.0, center_px=None, px_per_mm=No
         if not stack:
             raise ValueError("calibrate got no frames")
         img = np.median(np.stack(stack), axis=0).astype(np.float32)
-    cx, cy, r = _ring_from_image(img)
+    ex, ey = _rim_points(img)
+    cx, cy, r, q, theta, scx, scy, sr = _fit_ellipse(ex, ey)
+    if q > 1 - 2e-3:
+        q, theta = 1.0, 0.0  # a circle within the fit's resolution
     source = "ring"
     if center_px is not None:
         cx, cy = float(center_px[0]), float(center_px[1])
+        scx = scy = float("nan")
         source = "ring+user"
     if px_per_mm is not None:
         r = float(px_per_mm) * dish_radius_mm
+        sr = float("nan")
         source = "ring+user"
     elif dish_radius_px is not None:
         r = float(dish_radius_px)
+        sr = float("nan")
         source = "ring+user"
     return Calibration(float(cx), float(cy), r / dish_radius_mm, float(r),
-                       sphere_radius_mm, dish_radius_mm, source)
+                       sphere_radius_mm, dish_radius_mm, source, axis_ratio=float(q),
+                       ellipse_angle_rad=float(theta), sigma_cx_px=scx, sigma_cy_px=scy,
+                       sigma_px_per_mm=sr / dish_radius_mm, frame_shape=img.shape[:2])

@@ -9,15 +9,17 @@ track_frames(frames, detector="improved", calibration=None,
 The Track (docs/CONTRIBUTING.md) has one row per frame: ``frame``, ``x``,
 ``y`` (px, image coordinates as trackpy: x = column, y = row down, centre of
 the top-left pixel at (0, 0)), ``t_s``, ``x_mm``, ``y_mm`` (relative to the
-dish centre, y up, so counter-clockwise is positive), ``found`` (bool); a
-missing tracer is NaN with found = False. ``df.attrs`` holds
+dish centre, y up, so counter-clockwise is positive), ``found`` (bool),
+``ambiguous`` (bool); a missing tracer is NaN with found = False; a frame
+with two tracer-like dark blobs is NaN with found = False and ambiguous =
+True (never resolved by picking one). A frame whose size differs from the
+calibration's is refused (ValueError naming the frame). ``df.attrs`` holds
 ``calibration`` (the Calibration's fields as a dict), ``calibration_text``,
 ``detector`` and ``detector_options``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 from collections.abc import Iterable
 
@@ -25,11 +27,12 @@ import numpy as np
 import pandas as pd
 
 from .calibrate import Calibration, calibrate
-from .detect import DETECTORS
+from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
+from .settings import FRAME_INTERVAL_S
 
 __all__ = ["track_frames", "TRACK_COLUMNS"]
 
-TRACK_COLUMNS = ("frame", "x", "y", "t_s", "x_mm", "y_mm", "found")
+TRACK_COLUMNS = ("frame", "x", "y", "t_s", "x_mm", "y_mm", "found", "ambiguous")
 
 
 def _as_grey_u8(frame):
@@ -42,7 +45,7 @@ def _as_grey_u8(frame):
 
 
 def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
-                 calibration: Calibration | None = None, frame_interval_s: float | None = 0.02,
+                 calibration: Calibration | None = None, frame_interval_s: float | None = FRAME_INTERVAL_S,
                  progress: bool = False, total: int | None = None,
                  **detector_options) -> pd.DataFrame:
     """Find the tracer in every frame.
@@ -54,7 +57,7 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
         ``vision.render_frames`` or a ``vision.io`` reader.
     detector : str
         A name in ``vision.detect.DETECTORS``: "improved" (default),
-        "paper", "paper-literal", "opencv", "trackpy".
+        "paper", "paper-plain", "paper-literal", "opencv", "skimage", "trackpy".
     calibration : Calibration or None
         None: calibrate from the first frame (``vision.calibrate``).
     frame_interval_s : float or None
@@ -74,7 +77,7 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
     if detector not in DETECTORS:
         raise ValueError(f"detector = {detector!r} is not allowed: one of {sorted(DETECTORS)}")
     if frame_interval_s is None:
-        frame_interval_s = getattr(frames, "frame_interval_s", None) or 0.02
+        frame_interval_s = getattr(frames, "frame_interval_s", None) or FRAME_INTERVAL_S
     if not (np.isfinite(frame_interval_s) and frame_interval_s > 0):
         raise ValueError(f"frame_interval_s = {frame_interval_s!r}; allowed: a number > 0")
     if calibration is not None and not isinstance(calibration, Calibration):
@@ -85,25 +88,34 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
             total = len(frames)  # type: ignore[arg-type]
         except TypeError:
             total = None
-    detect = DETECTORS[detector]
+    detect = DETECTOR_STATUS[detector]
     it = iter(frames)
     first = next(it, None)
     xs: list[float] = []
     ys: list[float] = []
+    status: list[int] = []
     if first is not None:
         first = _as_grey_u8(first)
         if calibration is None:
             calibration = calibrate(first)
+        shape = calibration.frame_shape or first.shape
+        calibration.check_frame(first.shape)
         stream = itertools.chain([first], it)
         if progress:
             from tqdm.auto import tqdm
 
             stream = tqdm(stream, total=total, unit="frame", desc=f"track ({detector})")
-        append_x, append_y = xs.append, ys.append
-        for frame in stream:
-            x, y = detect(_as_grey_u8(frame), calibration, **detector_options)
+        append_x, append_y, append_s = xs.append, ys.append, status.append
+        for k, frame in enumerate(stream):
+            frame = _as_grey_u8(frame)
+            if frame.shape != shape:
+                raise ValueError(f"frame {k} is {frame.shape[1]} x {frame.shape[0]} px, the "
+                                 f"calibration's frames {shape[1]} x {shape[0]} px; allowed: "
+                                 "frames of one size (split the video, calibrate each part)")
+            x, y, st = detect(frame, calibration, **detector_options)
             append_x(x)
             append_y(y)
+            append_s(st)
     x = np.asarray(xs, dtype=float)
     y = np.asarray(ys, dtype=float)
     found = np.isfinite(x) & np.isfinite(y)
@@ -122,8 +134,9 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
         "x_mm": x_mm,
         "y_mm": y_mm,
         "found": found,
+        "ambiguous": np.asarray(status, dtype=np.int64) == AMBIGUOUS,
     })
-    df.attrs["calibration"] = dataclasses.asdict(calibration) if calibration else None
+    df.attrs["calibration"] = calibration.to_dict() if calibration else None
     df.attrs["calibration_text"] = calibration.describe() if calibration else "no frames"
     df.attrs["detector"] = detector
     df.attrs["detector_options"] = dict(detector_options)

@@ -1,0 +1,58 @@
+"""Tracer detectors, one per module: one frame in, the tracer's centre (x, y) px out.
+
+Every detector has the signature ``detector(frame, calibration, **options)
+-> (x, y)`` with (NaN, NaN) when no tracer is found or the frame holds two
+tracer-like blobs (never a made-up position), and a ``*_status`` twin that
+returns ``(x, y, status)`` with status FOUND, MISSING or AMBIGUOUS (the
+Track's ``ambiguous`` column). ``x`` is the column, ``y`` the row (down), the
+centre of the top-left pixel at (0, 0). Frames are 2-D uint8 arrays.
+
+Modules
+-------
+paper        the paper's scan lines (Fig. 3, Eq. 1): "paper" (robust
+             default), "paper-plain" (as the paper states it), "paper-literal"
+             (Eq. 1 read literally)
+improved     the lattice, then sub-pixel chords: "improved"
+opencv       threshold + connected components: "opencv"
+skimage_ref  regionprops weighted centroid: "skimage"
+trackpy_ref  trackpy.locate: "trackpy"
+common       the lattice, the dish interior (an ellipse), frame checks
+
+DETECTORS maps names to the (x, y) functions, DETECTOR_STATUS to the
+(x, y, status) ones.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from .common import AMBIGUOUS, FOUND, MISSING, lattice_offsets_px
+from .improved import detect_improved, improved_status
+from .opencv import detect_opencv, opencv_status
+from .paper import (detect_paper, detect_paper_literal, detect_paper_plain, paper_status)
+from .skimage_ref import detect_skimage, skimage_status
+from .trackpy_ref import detect_trackpy, trackpy_status
+
+__all__ = ["DETECTORS", "DETECTOR_STATUS", "FOUND", "MISSING", "AMBIGUOUS",
+           "detect_paper", "detect_paper_plain", "detect_paper_literal", "detect_improved",
+           "detect_opencv", "detect_skimage", "detect_trackpy", "lattice_offsets_px"]
+
+DETECTORS = {
+    "paper": detect_paper,
+    "paper-plain": detect_paper_plain,
+    "paper-literal": detect_paper_literal,
+    "improved": detect_improved,
+    "opencv": detect_opencv,
+    "skimage": detect_skimage,
+    "trackpy": detect_trackpy,
+}
+
+DETECTOR_STATUS = {
+    "paper": paper_status,
+    "paper-plain": functools.partial(paper_status, literal=False, robust=False),
+    "paper-literal": functools.partial(paper_status, literal=True, robust=False),
+    "improved": improved_status,
+    "opencv": opencv_status,
+    "skimage": skimage_status,
+    "trackpy": trackpy_status,
+}

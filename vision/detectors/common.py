@@ -1,0 +1,135 @@
+"""What every detector shares: frame checks, the paper's lattice and the dish interior.
+
+The dish interior is an ellipse (a circle when the camera looks straight
+down): ``interior(calibration, margin_px)`` gives its centre and the
+quadratic form ``m11 dx^2 + 2 m12 dx dy + m22 dy^2 <= 1`` of the interior
+shrunk by ``margin_px``; ``axis_span`` is the pixel range of one lattice line
+inside it. The tracer's outline is an ellipse of the same shape
+(``tracer_form``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+from numba import njit
+
+from ..settings import LATTICE_SPACING_PX, PX_PER_MM
+
+NAN = float("nan")
+
+# Detector status codes (the third value of every detector's ``*_status`` call).
+FOUND = 0
+MISSING = 1
+AMBIGUOUS = 2
+
+
+def check_frame(frame):
+    if not isinstance(frame, np.ndarray) or frame.ndim != 2:
+        raise ValueError(f"frame must be a 2-D array (H, W); got "
+                         f"{getattr(frame, 'shape', type(frame).__name__)}")
+    if frame.dtype != np.uint8:
+        raise ValueError(f"frame dtype is {frame.dtype}; allowed: uint8 (use vision.io readers)")
+
+
+def lattice_offsets_px(n_lines: int = 10, spacing_px: float = LATTICE_SPACING_PX) -> np.ndarray:
+    """Offsets of the paper's lines from the dish centre: +-10, +-30, ..., +-90 px."""
+    return (np.arange(n_lines) - (n_lines - 1) / 2) * spacing_px
+
+
+@functools.lru_cache(maxsize=64)
+def lattice_lines(cx, cy, px_per_mm, n_lines=10):
+    """Integer rows (bottom first) and columns (left first) of the lattice.
+
+    The spacing is an integer number of px (20 at 2.14 px/mm) and the lines
+    are placed from one rounded origin, so two neighbouring lines are never
+    21 px apart by rounding: the 21.4 px tracer always crosses a row and a
+    column with a chord of at least 2 sqrt(r^2 - (s/2)^2) = 7.6 px.
+    """
+    s = max(int(round(LATTICE_SPACING_PX * px_per_mm / PX_PER_MM)), 1)
+    first_col = int(math.floor(cx - 0.5 * (n_lines - 1) * s + 0.5))
+    first_row = int(math.floor(cy - 0.5 * (n_lines - 1) * s + 0.5))
+    cols = first_col + s * np.arange(n_lines, dtype=np.int64)
+    rows = (first_row + s * np.arange(n_lines, dtype=np.int64))[::-1].copy()
+    return rows, cols
+
+
+def _form(cal, scale_a, scale_b):
+    """Inverse shape matrix (m11, m12, m22) of the ellipse with semi-axes
+    scale_a along the calibration's major axis and scale_b across it."""
+    c, s = math.cos(cal.ellipse_angle_rad), math.sin(cal.ellipse_angle_rad)
+    ia, ib = 1.0 / (scale_a * scale_a), 1.0 / (scale_b * scale_b)
+    return (c * c * ia + s * s * ib, c * s * (ia - ib), s * s * ia + c * c * ib)
+
+
+def interior(cal, margin_px: float):
+    """(cx, cy, m11, m12, m22): the dish interior shrunk by ``margin_px``."""
+    a = max(cal.dish_radius_px - margin_px, 1.0)
+    b = max(cal.dish_radius_px * cal.axis_ratio - margin_px, 1.0)
+    return (float(cal.cx), float(cal.cy)) + _form(cal, a, b)
+
+
+def tracer_form(cal):
+    """(n11, n12, n22): the tracer's outline (p - c)^T N (p - c) = 1 in px."""
+    r = cal.sphere_radius_px
+    return _form(cal, r, r * cal.axis_ratio)
+
+
+@njit(cache=True, inline="always")
+def half_chord(d, n_aa, n_ab, n_bb):
+    """Offset of the chord's midpoint and its half length, for the line at
+    ``d`` from the ellipse centre across it (n_aa along the line)."""
+    disc = n_ab * n_ab * d * d - n_aa * (n_bb * d * d - 1.0)
+    if disc <= 0.0:
+        return -n_ab * d / n_aa, 0.0
+    return -n_ab * d / n_aa, math.sqrt(disc) / n_aa
+
+
+@njit(cache=True, inline="always")
+def axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22):
+    """Span [lo, hi] inside the interior of row ``fixed`` (axis 0) or column
+    ``fixed`` (axis 1), and whether that line lies on the frame at all."""
+    if axis == 0:
+        if fixed < 0 or fixed >= h:
+            return 0, -1, False
+        mid, half = half_chord(fixed - cy, m11, m12, m22)
+        c_along, n = cx + mid, w
+    else:
+        if fixed < 0 or fixed >= w:
+            return 0, -1, False
+        mid, half = half_chord(fixed - cx, m22, m12, m11)
+        c_along, n = cy + mid, h
+    if half <= 0.0:
+        return 0, -1, True
+    lo = max(int(math.ceil(c_along - half)), 0)
+    hi = min(int(math.floor(c_along + half)), n - 1)
+    return lo, hi, True
+
+
+@njit(cache=True, inline="always")
+def px(frame, axis, fixed, i):
+    return frame[fixed, i] if axis == 0 else frame[i, fixed]
+
+
+@functools.lru_cache(maxsize=8)
+def interior_mask(shape, cal, margin_px):
+    """uint8 mask (255 inside) of the dish interior shrunk by ``margin_px``."""
+    import cv2
+
+    mask = np.zeros(shape, np.uint8)
+    a = max(cal.dish_radius_px - margin_px, 1.0)
+    b = max(cal.dish_radius_px * cal.axis_ratio - margin_px, 1.0)
+    cv2.ellipse(mask, (int(round(cal.cx * 16)), int(round(cal.cy * 16))),
+                (int(round(a * 16)), int(round(b * 16))), math.degrees(cal.ellipse_angle_rad),
+                0, 360, 255, thickness=-1, lineType=cv2.LINE_8, shift=4)
+    return mask
+
+
+def floor_level(frame, mask) -> float:
+    """Median grey level of the frame inside ``mask``."""
+    import cv2
+
+    hist = cv2.calcHist([frame], [0], mask, [256], [0, 256]).ravel()
+    return float(np.searchsorted(np.cumsum(hist), hist.sum() / 2))
