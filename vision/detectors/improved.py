@@ -97,26 +97,41 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
     left = NAN
     right = NAN
     if left_ok:
-        bg = 0.5 * (px(frame, axis, fixed, a - m - 1) + px(frame, axis, fixed, a - m - 2))
-        if bg - dark < 10.0 or bg < threshold:
-            left_ok = False
-        else:
-            inv = 1.0 / (bg - dark)
-            cov = 0.0
-            for i in range(a - m, a + m):
-                cov += (bg - px(frame, axis, fixed, i)) * inv
-            left = (a + m - 0.5) - cov
+        left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold)
     if right_ok:
-        bg = 0.5 * (px(frame, axis, fixed, b + m + 1) + px(frame, axis, fixed, b + m + 2))
-        if bg - dark < 10.0 or bg < threshold:
-            right_ok = False
-        else:
-            inv = 1.0 / (bg - dark)
-            cov = 0.0
-            for i in range(b - m + 1, b + m + 1):
-                cov += (bg - px(frame, axis, fixed, i)) * inv
-            right = (b - m + 0.5) + cov
+        right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold)
     return left, right, left_ok, right_ok
+
+
+@njit(cache=True, inline="always")
+def _edge(frame, axis, fixed, a, sgn, m_max, dark, threshold):
+    """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
+    the side ``sgn`` (-1: below a, +1: above a); (position, ok).
+
+    The window is 2m px about the crossing: m = 1 when the edge is sharp (the
+    pixel two out is already floor), else m_max (a blurred edge). The narrow
+    window keeps a shadow's or a neighbour's gradient in the floor out of it.
+    """
+    m = m_max
+    if m_max > 1:
+        bg_far = 0.5 * (px(frame, axis, fixed, a + sgn * (m_max + 1))
+                        + px(frame, axis, fixed, a + sgn * (m_max + 2)))
+        if bg_far - dark > 10.0:
+            cov2 = (bg_far - px(frame, axis, fixed, a + 2 * sgn)) / (bg_far - dark)
+            if cov2 < 0.08:
+                m = 1
+    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, a + sgn * (m + 2)))
+    if bg - dark < 10.0 or bg < threshold:
+        return NAN, False
+    inv = 1.0 / (bg - dark)
+    cov = 0.0
+    if sgn < 0:
+        for i in range(a - m, a + m):
+            cov += (bg - px(frame, axis, fixed, i)) * inv
+        return (a + m - 0.5) - cov, True
+    for i in range(a - m + 1, a + m + 1):
+        cov += (bg - px(frame, axis, fixed, i)) * inv
+    return (a - m + 0.5) + cov, True
 
 
 @njit(cache=True)
@@ -207,16 +222,57 @@ def _robust_mean(mids, wts, tol):
 
 
 @njit(cache=True)
+def _from_lengths(fixed, half, nf, kappa):
+    """The centre across a set of full chords from their lengths alone.
+
+    A chord at ``f`` (its line's coordinate) across an ellipse centred at c
+    has half-length h with h^2 = A - kappa (f - c)^2, so
+    h^2 + kappa f^2 = (A - kappa c^2) + 2 kappa c f is linear in f: a least
+    squares line gives c. Needs three chords spread over at least a radius.
+    """
+    if nf < 3:
+        return NAN
+    sf = 0.0
+    sy = 0.0
+    for i in range(nf):
+        sf += fixed[i]
+        sy += half[i] * half[i] + kappa * fixed[i] * fixed[i]
+    mf = sf / nf
+    my = sy / nf
+    sxx = 0.0
+    sxy = 0.0
+    for i in range(nf):
+        df = fixed[i] - mf
+        sxx += df * df
+        sxy += df * (half[i] * half[i] + kappa * fixed[i] * fixed[i] - my)
+    if sxx < 1e-9 or nf < 3:
+        return NAN
+    return 0.5 * (sxy / sxx) / kappa
+
+
+@njit(cache=True)
 def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
             n_chords, step, outlier_px, wall_px):
-    """Sub-pixel centre from chords about (x0, y0); (x, y, ok)."""
+    """Sub-pixel centre from chords about (x0, y0); (x, y, ok).
+
+    Each coordinate comes from the midpoints of the chords along it that have
+    two clean ends; where there are none (the tracer against the wall or at
+    the image edge cuts them), from the lengths of the other axis' full
+    chords (``_from_lengths``), else from the clean ends and the outline.
+    """
     h, w = frame.shape
     diam = 2.0 * r
     half = n_chords // 2
-    mids = np.empty((2, 2 * half + 1))
-    wts = np.empty((2, 2 * half + 1))
-    one = np.empty((2, 2 * (2 * half + 1)))
-    onew = np.empty((2, 2 * (2 * half + 1)))
+    nmax = 2 * half + 1
+    mids = np.empty((2, nmax))
+    wts = np.empty((2, nmax))
+    fixv = np.empty((2, nmax))
+    lenv = np.empty((2, nmax))
+    one = np.empty((2, 2 * nmax))
+    onew = np.empty((2, 2 * nmax))
+    det = n11 * n22 - n12 * n12
+    kappa0 = det / (n11 * n11)  # rows: half-length^2 falls with the row's offset
+    kappa1 = det / (n22 * n22)
     for it in range(2):
         nm = np.zeros(2, np.int64)
         no = np.zeros(2, np.int64)
@@ -240,25 +296,28 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
                     if 0.3 * diam <= length <= diam + 2.0:
                         mids[axis, nm[axis]] = 0.5 * (left + right) - off
                         wts[axis, nm[axis]] = length
+                        fixv[axis, nm[axis]] = fixed
+                        lenv[axis, nm[axis]] = 0.5 * length
                         nm[axis] += 1
                         continue
-                # One end cut by the wall (or a failed end): each clean end and the
-                # known outline give the centre, where the rim is steep enough.
+                # One end cut by the wall: the clean end and the known outline.
                 if lok != rok and hc > 0.6 * r:
                     if lok:
                         one[axis, no[axis]] = left - off + hc
-                        onew[axis, no[axis]] = hc
-                        no[axis] += 1
-                    if rok:
+                    else:
                         one[axis, no[axis]] = right - off - hc
-                        onew[axis, no[axis]] = hc
-                        no[axis] += 1
+                    onew[axis, no[axis]] = hc
+                    no[axis] += 1
         xn = _robust_mean(mids[0, :nm[0]], wts[0, :nm[0]], outlier_px)
         yn = _robust_mean(mids[1, :nm[1]], wts[1, :nm[1]], outlier_px)
-        if nm[0] == 0 and no[0] > 0:
-            xn = _robust_mean(one[0, :no[0]], onew[0, :no[0]], 2.0 * outlier_px)
-        if nm[1] == 0 and no[1] > 0:
-            yn = _robust_mean(one[1, :no[1]], onew[1, :no[1]], 2.0 * outlier_px)
+        if nm[0] == 0:
+            xn = _from_lengths(fixv[1], lenv[1], nm[1], kappa1)
+            if not math.isfinite(xn) and no[0] > 0:
+                xn = _robust_mean(one[0, :no[0]], onew[0, :no[0]], 2.0 * outlier_px)
+        if nm[1] == 0:
+            yn = _from_lengths(fixv[0], lenv[0], nm[0], kappa0)
+            if not math.isfinite(yn) and no[1] > 0:
+                yn = _robust_mean(one[1, :no[1]], onew[1, :no[1]], 2.0 * outlier_px)
         if not (math.isfinite(xn) and math.isfinite(yn)):
             return NAN, NAN, False
         if abs(xn - x0) > r or abs(yn - y0) > r:
