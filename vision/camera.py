@@ -88,7 +88,9 @@ class Camera:
     motion_blur : bool
         Integrate the motion during the exposure (needs velocities).
     noise_sigma : float
-        Gaussian sensor noise, grey levels rms.
+        Gaussian sensor noise, grey levels rms (from two precomputed tables
+        of normal draws at offsets hashed from (seed, frame index); see
+        ``_noise_tables``).
     illumination : float
         Relative amplitude of a smooth illumination gain (gradient +
         vignetting); 0.2 means the gain ranges over about +-20 %.
@@ -260,46 +262,72 @@ def _disc_image_coverage(height, width, cx, cy, r):
 # Per-frame kernels
 
 
+@njit(cache=True, inline="always")
+def _spread(sub, k):
+    """Mean (x, y) of k sub-positions and their largest distance from it."""
+    mx = 0.0
+    my = 0.0
+    for q in range(k):
+        mx += sub[q, 0]
+        my += sub[q, 1]
+    mx /= k
+    my /= k
+    ext = 0.0
+    for q in range(k):
+        ext = max(ext, math.hypot(sub[q, 0] - mx, sub[q, 1] - my))
+    return mx, my, ext
+
+
+@njit(cache=True, inline="always")
+def _row_span(dy, radius, centre, n):
+    """Pixels [lo, hi] of a row at dy from a disc's centre within ``radius``."""
+    if radius <= 0.0 or abs(dy) >= radius:
+        return 0, -1
+    half = math.sqrt(radius * radius - dy * dy)
+    return max(int(math.ceil(centre - half)), 0), min(int(math.floor(centre + half)), n - 1)
+
+
 @njit(cache=True)
 def _draw_white(buf, sub_px, skip, r, contrast, outline_depth, outline_w):
     """Add the white spheres (signed-distance coverage) into ``buf``.
 
     sub_px : (N, K, 2) sub-positions over the exposure, px; NaN = not drawn.
+    Per row, pixels that every sub-position covers fully (and whose outline
+    term is zero) take the constant ``contrast``; only the rim band is
+    integrated sub-position by sub-position.
     """
     h, w = buf.shape
     n, k = sub_px.shape[0], sub_px.shape[1]
     inv_k = 1.0 / k
     r_in = r - outline_w
+    r_core = min(r, r_in) if outline_depth != 0.0 else r
     for s in range(n):
         if s == skip:
             continue
-        xmin = 1e300
-        xmax = -1e300
-        ymin = 1e300
-        ymax = -1e300
         ok = True
         for q in range(k):
-            x = sub_px[s, q, 0]
-            y = sub_px[s, q, 1]
-            if not (math.isfinite(x) and math.isfinite(y)):
+            if not (math.isfinite(sub_px[s, q, 0]) and math.isfinite(sub_px[s, q, 1])):
                 ok = False
-            xmin = min(xmin, x)
-            xmax = max(xmax, x)
-            ymin = min(ymin, y)
-            ymax = max(ymax, y)
         if not ok:
             continue
-        i0 = max(int(math.floor(xmin - r - 1.0)), 0)
-        i1 = min(int(math.ceil(xmax + r + 1.0)), w - 1)
-        j0 = max(int(math.floor(ymin - r - 1.0)), 0)
-        j1 = min(int(math.ceil(ymax + r + 1.0)), h - 1)
+        mx, my, ext = _spread(sub_px[s], k)
+        r_out = r + 0.5 + ext  # beyond: no sub-position covers the pixel
+        r_full = r_core - 0.5 - ext  # within: every sub-position covers it fully
+        j0 = max(int(math.ceil(my - r_out)), 0)
+        j1 = min(int(math.floor(my + r_out)), h - 1)
         for j in range(j0, j1 + 1):
+            dy = j - my
+            i0, i1 = _row_span(dy, r_out, mx, w)
+            k0, k1 = _row_span(dy, r_full, mx, w)
             for i in range(i0, i1 + 1):
+                if k0 <= i <= k1:
+                    buf[j, i] += contrast
+                    continue
                 acc = 0.0
                 for q in range(k):
                     dx = i - sub_px[s, q, 0]
-                    dy = j - sub_px[s, q, 1]
-                    d = math.sqrt(dx * dx + dy * dy)
+                    dyq = j - sub_px[s, q, 1]
+                    d = math.sqrt(dx * dx + dyq * dyq)
                     a = min(max(r + 0.5 - d, 0.0), 1.0)
                     if a > 0.0:
                         acc += contrast * a
@@ -315,27 +343,27 @@ def _draw_tracer(buf, sub_px, r, level, hl_peak, hl_dx, hl_dy, hl_sigma):
 
     sub_px : (K, 2) sub-positions over the exposure, px.
     The tracer's albedo is ``level`` plus a Gaussian highlight of peak
-    ``hl_peak`` centred at (hl_dx, hl_dy) px from the tracer centre.
+    ``hl_peak`` centred at (hl_dx, hl_dy) px from the tracer centre. Without
+    a highlight, pixels inside the disc at every sub-position are set to
+    ``level`` directly; the rim band is integrated exactly.
     """
     h, w = buf.shape
     k = sub_px.shape[0]
     inv_k = 1.0 / k
-    xmin = 1e300
-    xmax = -1e300
-    ymin = 1e300
-    ymax = -1e300
-    for q in range(k):
-        xmin = min(xmin, sub_px[q, 0])
-        xmax = max(xmax, sub_px[q, 0])
-        ymin = min(ymin, sub_px[q, 1])
-        ymax = max(ymax, sub_px[q, 1])
-    i0 = max(int(math.floor(xmin - r - 1.0)), 0)
-    i1 = min(int(math.ceil(xmax + r + 1.0)), w - 1)
-    j0 = max(int(math.floor(ymin - r - 1.0)), 0)
-    j1 = min(int(math.ceil(ymax + r + 1.0)), h - 1)
+    mx, my, ext = _spread(sub_px, k)
+    r_out = r + 0.7072 + ext  # a pixel lies within sqrt(2)/2 of its centre
+    r_full = r - 0.7072 - ext if hl_peak == 0.0 else -1.0
     inv_2s2 = 1.0 / (2.0 * hl_sigma * hl_sigma)
+    j0 = max(int(math.ceil(my - r_out)), 0)
+    j1 = min(int(math.floor(my + r_out)), h - 1)
     for j in range(j0, j1 + 1):
+        dyc = j - my
+        i0, i1 = _row_span(dyc, r_out, mx, w)
+        k0, k1 = _row_span(dyc, r_full, mx, w)
         for i in range(i0, i1 + 1):
+            if k0 <= i <= k1:
+                buf[j, i] = level
+                continue
             under = buf[j, i]
             acc = 0.0
             for q in range(k):
@@ -352,23 +380,64 @@ def _draw_tracer(buf, sub_px, r, level, hl_peak, hl_dx, hl_dy, hl_sigma):
             buf[j, i] = under + acc * inv_k
 
 
+# Sensor noise from two precomputed tables of N(0, 1) draws. Frame k's noise at
+# raster index p is (A[a_k + p] + B[b_k + p]) / sqrt(2): a sum of two independent
+# normals, so exactly N(0, 1), independent from pixel to pixel within a frame. The
+# offsets a_k, b_k come from a hash of (camera.seed, frame index), so a frame is
+# the same streamed or rendered alone. Two frames share a pixel's noise only if
+# both offsets differ by the same amount (probability ~ 1 / len(B)); the cost is
+# two sequential reads a pixel instead of a random-number generator.
+
+
+@functools.lru_cache(maxsize=4)
+def _noise_tables(seed: int, n_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) float32 N(0, 1) tables for frames of n_px pixels (A: 16 frames' worth
+    and at least 2^20 values, B: two frames' worth plus 4097, a different length)."""
+    rng = np.random.default_rng([seed, 2])
+    a = rng.standard_normal(max(16 * n_px, 1 << 20), dtype=np.float32)
+    b = rng.standard_normal(2 * n_px + 4097, dtype=np.float32)
+    return a, b
+
+
 @njit(cache=True)
-def _quantise(buf, gain, use_gain, noise, use_noise, out):
-    """out = clip(round(buf * gain + noise), 0, 255) as uint8."""
+def _splitmix64(x):
+    x = x + np.uint64(0x9E3779B97F4A7C15)
+    z = x
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return z ^ (z >> np.uint64(31))
+
+
+@njit(cache=True, inline="always")
+def _to_u8(v):
+    v = math.floor(v + 0.5)
+    if v < 0.0:
+        return np.uint8(0)
+    if v > 255.0:
+        return np.uint8(255)
+    return np.uint8(v)
+
+
+@njit(cache=True)
+def _quantise(buf, gain, use_gain, sigma, tab_a, tab_b, seed, frame, out):
+    """out = clip(round(buf * gain + sigma * z), 0, 255) as uint8, z ~ N(0, 1)."""
     h, w = buf.shape
+    if sigma == 0.0:
+        for j in range(h):
+            for i in range(w):
+                out[j, i] = _to_u8(buf[j, i] * gain[j, i] if use_gain else buf[j, i])
+        return
+    z = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(frame))
+    n = h * w
+    a0 = np.int64(z >> np.uint64(1)) % (tab_a.shape[0] - n + 1)
+    b0 = np.int64(_splitmix64(z) >> np.uint64(1)) % (tab_b.shape[0] - n + 1)
+    s = sigma * 0.7071067811865476
     for j in range(h):
+        pa = a0 + j * w
+        pb = b0 + j * w
         for i in range(w):
-            v = buf[j, i]
-            if use_gain:
-                v *= gain[j, i]
-            if use_noise:
-                v += noise[j, i]
-            v = math.floor(v + 0.5)
-            if v < 0.0:
-                v = 0.0
-            elif v > 255.0:
-                v = 255.0
-            out[j, i] = np.uint8(v)
+            v = buf[j, i] * gain[j, i] if use_gain else buf[j, i]
+            out[j, i] = _to_u8(v + s * (tab_a[pa + i] + tab_b[pb + i]))
 
 
 # ---------------------------------------------------------------------------
@@ -444,7 +513,8 @@ def _sub_positions_px(pos_px, vel_px_s, camera):
 
 
 def render_frames(pos_m, tracer: int | None = 0, camera: Camera = Camera(),
-                  vel_m_s=None, *, chunk: int = 512) -> Iterator[np.ndarray]:
+                  vel_m_s=None, *, chunk: int = 512,
+                  first_frame: int = 0) -> Iterator[np.ndarray]:
     """Render frames one at a time.
 
     Parameters
@@ -459,31 +529,38 @@ def render_frames(pos_m, tracer: int | None = 0, camera: Camera = Camera(),
         Velocities, m/s; needed only when ``camera.motion_blur``.
     chunk : int
         Frames converted to px at a time (bounds memory for long runs).
+    first_frame : int
+        Index of the first frame in its video: the noise of frame k is drawn
+        from (camera.seed, first_frame + k), so a frame rendered alone equals
+        the same frame streamed.
 
     Yields
     ------
     frame : ndarray (height, width) uint8, a new array per frame.
     """
     pos, vel = _check_positions(pos_m, vel_m_s, tracer, camera)
-    return _render_iter(pos, vel, tracer, camera, chunk)
+    return _render_iter(pos, vel, tracer, camera, chunk, int(first_frame))
 
 
-def _render_iter(pos, vel, tracer, camera, chunk):
+def _render_iter(pos, vel, tracer, camera, chunk, first_frame=0):
     import cv2  # only needed for defocus / JPEG
 
     albedo, gain = _background(camera)
     use_gain = gain is not None
     gain_arr = gain if use_gain else np.ones((1, 1), np.float32)
-    rng = np.random.default_rng([camera.seed, 2])
+    if camera.noise_sigma > 0:
+        tab_a, tab_b = _noise_tables(int(camera.seed), albedo.size)
+    else:
+        tab_a = tab_b = np.zeros(1, np.float32)
     h, w = albedo.shape
     r = camera.sphere_radius_px
     draw_white = camera.white_contrast != 0 or camera.outline_depth != 0
     hl_peak = camera.highlight * (255.0 - camera.tracer_level)
     hl_dx = camera.highlight_offset[0] * r
     hl_dy = camera.highlight_offset[1] * r
-    no_noise = np.zeros((1, 1), np.float32)
     k_mm = 1000.0 * camera.px_per_mm
     skip = -1 if tracer is None else int(tracer)
+    seed = int(camera.seed) & 0xFFFFFFFFFFFFFFFF
     buf = np.empty_like(albedo)
     for c0 in range(0, pos.shape[0], chunk):
         pos_px = camera.to_px(pos[c0:c0 + chunk])
@@ -512,12 +589,8 @@ def _render_iter(pos, vel, tracer, camera, chunk):
                 src, g_use = lit, False
             else:
                 src, g_use = buf, use_gain
-            if camera.noise_sigma > 0:
-                noise = rng.standard_normal((h, w), dtype=np.float32)
-                noise *= camera.noise_sigma
-                _quantise(src, gain_arr, g_use, noise, True, out)
-            else:
-                _quantise(src, gain_arr, g_use, no_noise, False, out)
+            _quantise(src, gain_arr, g_use, float(camera.noise_sigma), tab_a, tab_b, seed,
+                      first_frame + c0 + f, out)
             if camera.jpeg_quality:
                 ok, enc = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, camera.jpeg_quality])
                 out = cv2.imdecode(enc, cv2.IMREAD_GRAYSCALE)

@@ -125,7 +125,7 @@ class SyntheticVideo(FrameSequence):
     """The synthetic camera as a frame sequence (``vision.render_frames``).
 
     Iteration streams ``render_frames``; ``get_frame(i)`` renders frame i
-    alone (its noise draw differs from the streamed one). ``truth_px`` is the
+    alone (the same frame: noise is seeded per frame). ``truth_px`` is the
     exact tracer position (T, 2) px.
     """
 
@@ -149,7 +149,8 @@ class SyntheticVideo(FrameSequence):
         from .camera import render_frames
 
         vel = None if self._vel is None else self._vel[i:i + 1]
-        return next(render_frames(self._pos[i:i + 1], self.tracer, self.camera, vel))
+        return next(render_frames(self._pos[i:i + 1], self.tracer, self.camera, vel,
+                                  first_frame=i))
 
     @property
     def frame_shape(self):
