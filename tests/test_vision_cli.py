@@ -65,10 +65,18 @@ def test_track_missing_file_names_it(tmp_path):
         args.func(args)
 
 
-def test_bench_track_cli(tmp_path, capsys):
+def test_bench_track_cli(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     args = parse(bench_track, ["track", "--frames", "4", "--white", "2", "--repeat", "1",
                                "--detectors", "paper,improved", "--effects", "clean",
-                               "--plot", str(tmp_path / "p.png")])
+                               "--corpus-frames", "0"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "improved" in out and "render cost" in out and (tmp_path / "p.png").exists()
+    assert "improved" in out and "render cost" in out
+    assert list(tmp_path.iterdir()) == []  # nothing written unasked (issue 10 item 9)
+    args = parse(bench_track, ["track", "--frames", "4", "--white", "2", "--repeat", "1",
+                               "--detectors", "improved", "--effects", "clean",
+                               "--corpus-frames", "0", "--out", str(tmp_path / "b")])
+    assert args.func(args) == 0
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["bench_track.csv",
+                                                                  "bench_track.png"]

@@ -1,17 +1,24 @@
-"""What accuracy costs in time: the detector and renderer benchmark.
+"""What accuracy costs in time, on our renderer and on an independent corpus.
 
 Public API
 ----------
 EFFECTS : dict
     Effect name -> Camera fields, the cases the benchmark and tests use.
 bench_track(n_frames=300, n_white=12, detectors=..., effects=..., seed=0,
-            repeat=3, trackpy_frames=40) -> pandas.DataFrame
-    One row per (kind, detector, effect): kind "detect" with rms_px, max_px,
-    bias_x_px, bias_y_px, detect_rate, us_per_frame, frames_per_s; kind
-    "render" (detector "render") with the cost of rendering a frame.
+            repeat=3, trackpy_frames=40, corpus_frames=28, ...) -> DataFrame
+    One row per (kind, corpus, detector, effect, subset):
+    kind "detect": rms_px, max_px, bias_x_px, bias_y_px, detect_rate,
+    false_detections (frames without a tracer where one was reported),
+    n_false_frames, ambiguous_flagged (of the frames with two black spheres),
+    us_per_frame, frames_per_s; corpus "camera" (``vision.camera``, the
+    frames the detectors were developed on) or "independent"
+    (``vision.corpus``: another renderer, sizes, scales, tilt, codecs);
+    subset "all" or "wall" (tracer against the wall, or at the image edge).
+    kind "render": the synthetic camera's cost per effect.
+    kind "calibrate": ring-calibration error on each independent setup.
 plot_bench(df, path) -> path
-    RMS error vs microseconds per frame, per detector and effect; render
-    cost per effect.
+    RMS error per detector and effect, the two corpora side by side, all
+    frames and wall frames; render cost per effect.
 
 Timing: frames are rendered first and held in memory; each detector runs
 over all of them ``repeat`` times, the best time counts (per-frame Python
@@ -21,22 +28,24 @@ that every detector runs on one core.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 import pandas as pd
 
-from .calibrate import Calibration
+from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frames, tracer_truth_px
-from .detect import DETECTORS
+from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
 from .synthetic import random_scenes
 
-__all__ = ["EFFECTS", "bench_track", "plot_bench"]
+__all__ = ["EFFECTS", "CORPUS_EFFECTS", "DEFAULT_DETECTORS", "bench_track", "plot_bench"]
 
 EFFECTS = {
     "clean": {},
     "blur": dict(motion_blur=True),
     "noise": dict(noise_sigma=3.0),
+    "blur+noise": dict(motion_blur=True, noise_sigma=2.0),
     "illumination": dict(illumination=0.2),
     "highlight": dict(highlight=0.8),
     "defocus": dict(defocus_sigma_px=1.0),
@@ -45,7 +54,16 @@ EFFECTS = {
     "outline": dict(outline_depth=25.0),
 }
 
-DEFAULT_DETECTORS = ("paper", "paper-literal", "improved", "opencv", "trackpy")
+CORPUS_EFFECTS = ("clean", "noise", "blur", "defocus", "mjpeg", "mp4v", "h264")
+
+DEFAULT_DETECTORS = ("paper", "paper-plain", "paper-literal", "improved", "opencv", "skimage",
+                     "trackpy")
+
+_COLUMNS = ["kind", "corpus", "detector", "effect", "subset", "rms_px", "max_px", "bias_x_px",
+            "bias_y_px", "detect_rate", "false_detections", "n_false_frames",
+            "ambiguous_flagged", "n_two_frames", "n_frames", "us_per_frame", "frames_per_s",
+            "setup", "err_cx_px", "err_cy_px", "err_scale", "sigma_c_px", "sigma_scale",
+            "axis_ratio"]
 
 
 def _have_trackpy() -> bool:
@@ -56,17 +74,164 @@ def _have_trackpy() -> bool:
     return True
 
 
+def _score(est, status, truth, at_wall, one_tracer, no_tracer, two):
+    """Rows' accuracy fields for the subsets "all" and "wall"."""
+    out = {}
+    err = est - truth
+    found = np.isfinite(est).all(axis=1)
+    false = int((found & no_tracer).sum())
+    flagged = int((status[two] == AMBIGUOUS).sum())
+    for subset, sel in (("all", one_tracer), ("wall", one_tracer & at_wall)):
+        ok = sel & found
+        dist = np.hypot(err[ok, 0], err[ok, 1])
+        out[subset] = dict(
+            rms_px=float(np.sqrt(np.mean(dist ** 2))) if ok.any() else np.nan,
+            max_px=float(dist.max()) if ok.any() else np.nan,
+            bias_x_px=float(err[ok, 0].mean()) if ok.any() else np.nan,
+            bias_y_px=float(err[ok, 1].mean()) if ok.any() else np.nan,
+            detect_rate=float(ok.sum() / sel.sum()) if sel.any() else np.nan,
+            false_detections=false, n_false_frames=int(no_tracer.sum()),
+            ambiguous_flagged=flagged, n_two_frames=int(two.sum()), n_frames=int(sel.sum()))
+    return out
+
+
+def _time_detector(name, frames, cal, repeat):
+    fn = DETECTOR_STATUS[name]
+    fn(frames[0], cal)  # compile
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = [fn(f, cal) for f in frames]
+        best = min(best, time.perf_counter() - t0)
+    est = np.array([r[:2] for r in res], dtype=float).reshape(-1, 2)
+    status = np.array([r[2] for r in res], dtype=np.int64)
+    return est, status, 1e6 * best / len(frames)
+
+
+def _camera_rows(n_frames, n_white, detectors, effects, seed, repeat, trackpy_frames,
+                 speed_m_s, camera, bar):
+    cal = Calibration.from_camera(camera)
+    pos, vel = random_scenes(n_frames, n_white, seed=seed, speed_m_s=speed_m_s)
+    # The same scenes without the tracer (false detections) and with a second
+    # black sphere (two candidates: the frame must be flagged, not resolved).
+    pos_empty, _ = random_scenes(max(n_frames // 4, 4), n_white, seed=seed + 1)
+    n_two = max(n_frames // 10, 2)
+    truth = tracer_truth_px(pos, 0, camera)
+    r_px = camera.dish_radius_px
+    at_wall = np.hypot(truth[:, 0] - camera.cx, truth[:, 1] - camera.cy) > (
+        r_px - camera.sphere_radius_px - 0.5)
+    rows = []
+    for effect in effects:
+        cam = camera.with_effects(**EFFECTS[effect])
+        list(render_frames(pos[:2], 0, cam, vel[:2]))  # compile, cache the background
+        best = np.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            frames = list(render_frames(pos, 0, cam, vel))
+            best = min(best, time.perf_counter() - t0)
+        rows.append(dict(kind="render", corpus="camera", detector="render", effect=effect,
+                         us_per_frame=1e6 * best / n_frames, frames_per_s=n_frames / best))
+        empty = list(render_frames(pos_empty, None, cam.with_effects(motion_blur=False)))
+        # two black spheres: the white sphere farthest from the tracer drawn black too
+        twos = []
+        for k in range(n_two):
+            far = int(np.nanargmax(np.hypot(*(pos[k, 1:] - pos[k, 0]).T))) + 1
+            f2 = next(render_frames(pos[k:k + 1, [far]], 0, cam.with_effects(motion_blur=False)))
+            twos.append(np.minimum(frames[k], f2))
+        if bar is not None:
+            bar.update()
+        for det in detectors:
+            use = n_frames if det != "trackpy" else min(trackpy_frames, n_frames)
+            allf = frames[:use] + empty + twos
+            est, status, us = _time_detector(det, frames[:use], cal,
+                                             1 if det == "trackpy" else repeat)
+            est_e = np.array([DETECTOR_STATUS[det](f, cal)[:2] for f in empty + twos])
+            st_e = np.array([DETECTOR_STATUS[det](f, cal)[2] for f in empty + twos])
+            est = np.vstack([est, est_e])
+            status = np.concatenate([status, st_e])
+            n_all = len(allf)
+            tr = np.vstack([truth[:use], np.full((n_all - use, 2), np.nan)])
+            wall = np.concatenate([at_wall[:use], np.zeros(n_all - use, bool)])
+            one = np.arange(n_all) < use
+            none = (np.arange(n_all) >= use) & (np.arange(n_all) < use + len(empty))
+            two = np.arange(n_all) >= use + len(empty)
+            for subset, fields in _score(est, status, tr, wall, one, none, two).items():
+                rows.append(dict(kind="detect", corpus="camera", detector=det, effect=effect,
+                                 subset=subset, us_per_frame=us, frames_per_s=1e6 / us,
+                                 **fields))
+            if bar is not None:
+                bar.update()
+    return rows
+
+
+def _corpus_rows(n_frames, detectors, effects, seed, repeat, trackpy_frames, bar, folder,
+                 setups):
+    from . import corpus as C
+
+    rows = []
+    by_effect: dict = {}
+    for clip in C.corpus(n_frames, setups=setups, effects=effects, seed=seed, folder=folder):
+        by_effect.setdefault(clip.effect, []).append(clip)
+        if clip.effect == ("noise" if "noise" in effects else effects[0]):
+            # the ring calibration a user gets, against the dish's exact ellipse
+            true = C.true_calibration(clip.camera)
+            cal = calibrate(list(clip.frames[: min(8, len(clip.frames))]))
+            rows.append(dict(kind="calibrate", corpus="independent", detector="ring",
+                             effect=clip.effect, setup=clip.setup,
+                             err_cx_px=cal.cx - true.cx, err_cy_px=cal.cy - true.cy,
+                             err_scale=cal.px_per_mm / true.px_per_mm - 1,
+                             sigma_c_px=max(cal.sigma_cx_px, cal.sigma_cy_px),
+                             sigma_scale=cal.sigma_px_per_mm / cal.px_per_mm,
+                             axis_ratio=cal.axis_ratio))
+    for effect, clips in by_effect.items():
+        if bar is not None:
+            bar.update()
+        for det in detectors:
+            ests, stats, truths, walls, ones, nones, twos, us_all, n_all = ([] for _ in range(9))
+            for clip in clips:
+                cal = C.true_calibration(clip.camera)
+                frames = list(clip.frames)
+                if det == "trackpy":
+                    frames = frames[: max(trackpy_frames // len(clips), len(C.CASES))]
+                est, status, us = _time_detector(det, frames, cal, 1 if det == "trackpy" else repeat)
+                k = len(frames)
+                ests.append(est)
+                stats.append(status)
+                truths.append(clip.truth_px[:k])
+                walls.append(np.isin(clip.case[:k], ["wall", "edge"]))
+                ones.append(clip.n_black[:k] == 1)
+                nones.append(clip.n_black[:k] == 0)
+                twos.append(clip.n_black[:k] == 2)
+                us_all.append(us * k)
+                n_all.append(k)
+            us = sum(us_all) / sum(n_all)
+            sc = _score(np.vstack(ests), np.concatenate(stats), np.vstack(truths),
+                        np.concatenate(walls), np.concatenate(ones), np.concatenate(nones),
+                        np.concatenate(twos))
+            for subset, fields in sc.items():
+                rows.append(dict(kind="detect", corpus="independent", detector=det,
+                                 effect=effect, subset=subset, us_per_frame=us,
+                                 frames_per_s=1e6 / us, **fields))
+            if bar is not None:
+                bar.update()
+    return rows
+
+
 def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECTORS,
                 effects=tuple(EFFECTS), seed: int = 0, repeat: int = 3,
                 trackpy_frames: int = 40, speed_m_s: float = 0.1,
-                camera: Camera = Camera(), progress: bool = False) -> pd.DataFrame:
-    """Accuracy and speed of each detector on each effect, and render cost.
+                camera: Camera = Camera(), progress: bool = False,
+                corpus_frames: int = 28, corpus_effects=CORPUS_EFFECTS,
+                corpus_folder=None, corpus_setups=None) -> pd.DataFrame:
+    """Accuracy and speed of each detector on both corpora, render and calibration.
 
     Parameters
     ----------
     n_frames : int
-        Random scenes (``vision.random_scenes``; 25 % at the wall, 30 % with
-        a white sphere touching the tracer), the same for every effect.
+        Random scenes on our renderer (``vision.random_scenes``; 25 % at the
+        wall, 30 % with a white sphere touching the tracer), the same for
+        every effect; a quarter as many without a tracer (dust, noise: false
+        detections) and a tenth with a second black sphere (ambiguous).
     n_white : int
         White spheres per frame.
     detectors, effects : sequences of names
@@ -78,6 +243,15 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
         trackpy takes milliseconds a frame: it gets only this many frames.
     speed_m_s : float
         Sphere speed, for the blur effect (0.1 m/s = 2.1 px per exposure).
+    corpus_frames : int
+        Frames per setup of the independent corpus (``vision.corpus``;
+        cycling through its cases); 0 = skip that corpus.
+    corpus_effects : names from ``vision.corpus.EFFECTS``
+        Codecs this OpenCV cannot write (often H.264) are left out.
+    corpus_folder : path or None
+        Where the codec clips are written (None: a temporary folder).
+    corpus_setups : names from ``vision.corpus.SETUPS`` or None
+        None: ``vision.corpus.DEFAULT_SETUPS``.
 
     Returns
     -------
@@ -85,102 +259,88 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
     """
     import cv2
 
+    from . import corpus as C
+
     for d in detectors:
         if d not in DETECTORS:
             raise ValueError(f"detector {d!r} is not allowed: one of {sorted(DETECTORS)}")
     for e in effects:
         if e not in EFFECTS:
             raise ValueError(f"effect {e!r} is not allowed: one of {sorted(EFFECTS)}")
-    if n_frames < 1 or repeat < 1:
-        raise ValueError(f"n_frames = {n_frames}, repeat = {repeat}; allowed: >= 1")
+    for e in corpus_effects:
+        if e not in C.EFFECTS:
+            raise ValueError(f"corpus effect {e!r} is not allowed: one of {sorted(C.EFFECTS)}")
+    if n_frames < 1 or repeat < 1 or corpus_frames < 0:
+        raise ValueError(f"n_frames = {n_frames}, repeat = {repeat}, corpus_frames = "
+                         f"{corpus_frames}; allowed: >= 1, >= 1, >= 0")
     detectors = [d for d in detectors if d != "trackpy" or _have_trackpy()]
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
-    cal = Calibration.from_camera(camera)
-    pos, vel = random_scenes(n_frames, n_white, seed=seed, speed_m_s=speed_m_s)
-    truth = tracer_truth_px(pos, 0, camera)
-    rows = []
-    work = [(e, d) for e in effects for d in detectors]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=len(work) + len(effects), desc="bench track")
+        n_work = len(effects) * (1 + len(detectors))
+        if corpus_frames:
+            n_work += len(corpus_effects) * (1 + len(detectors))
+        bar = tqdm(total=n_work, desc="bench track")
     try:
-        for effect in effects:
-            cam = camera.with_effects(**EFFECTS[effect])
-            list(render_frames(pos[:2], 0, cam, vel[:2]))  # compile, cache the background
-            best = np.inf
-            for _ in range(repeat):
-                t0 = time.perf_counter()
-                frames = list(render_frames(pos, 0, cam, vel))
-                best = min(best, time.perf_counter() - t0)
-            rows.append(dict(kind="render", detector="render", effect=effect,
-                             us_per_frame=1e6 * best / n_frames,
-                             frames_per_s=n_frames / best))
-            if bar is not None:
-                bar.update()
-            for det_name in detectors:
-                det = DETECTORS[det_name]
-                use = frames[:trackpy_frames] if det_name == "trackpy" else frames
-                det(use[0], cal)  # compile
-                best = np.inf
-                for _ in range(1 if det_name == "trackpy" else repeat):
-                    t0 = time.perf_counter()
-                    est = [det(f, cal) for f in use]
-                    best = min(best, time.perf_counter() - t0)
-                err = np.asarray(est, dtype=float) - truth[: len(use)]
-                ok = np.isfinite(err).all(axis=1)
-                dist = np.hypot(err[ok, 0], err[ok, 1])
-                rows.append(dict(
-                    kind="detect", detector=det_name, effect=effect,
-                    rms_px=float(np.sqrt(np.mean(dist ** 2))) if ok.any() else np.nan,
-                    max_px=float(dist.max()) if ok.any() else np.nan,
-                    bias_x_px=float(err[ok, 0].mean()) if ok.any() else np.nan,
-                    bias_y_px=float(err[ok, 1].mean()) if ok.any() else np.nan,
-                    detect_rate=float(ok.mean()),
-                    us_per_frame=1e6 * best / len(use),
-                    frames_per_s=len(use) / best,
-                ))
-                if bar is not None:
-                    bar.update()
+        rows = _camera_rows(n_frames, n_white, detectors, effects, seed, repeat, trackpy_frames,
+                            speed_m_s, camera, bar)
+        if corpus_frames:
+            rows += _corpus_rows(corpus_frames, detectors, corpus_effects, seed, repeat,
+                                 trackpy_frames, bar, corpus_folder,
+                                 tuple(corpus_setups or C.DEFAULT_SETUPS))
     finally:
         cv2.setNumThreads(threads)
         if bar is not None:
             bar.close()
-    cols = ["kind", "detector", "effect", "rms_px", "max_px", "bias_x_px", "bias_y_px",
-            "detect_rate", "us_per_frame", "frames_per_s"]
-    return pd.DataFrame(rows).reindex(columns=cols)
+    return pd.DataFrame(rows).reindex(columns=_COLUMNS)
 
 
 def plot_bench(df: pd.DataFrame, path) -> str:
-    """Two panels: detector RMS error vs us/frame; render us/frame per effect."""
+    """RMS error per detector and effect: our renderer | the independent corpus,
+    all frames (filled) and wall frames (open); render cost per effect."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     det = df[df["kind"] == "detect"]
     ren = df[df["kind"] == "render"]
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(12, 5), gridspec_kw=dict(width_ratios=[3, 2]))
-    markers = dict(zip(sorted(det["detector"].unique()), "osD^vP*X"))
-    effects = list(dict.fromkeys(df["effect"]))
-    colours = {e: plt.cm.tab10(i % 10) for i, e in enumerate(effects)}
-    for (d, e), g in det.groupby(["detector", "effect"], sort=False):
-        ax.scatter(g["us_per_frame"], g["rms_px"], marker=markers[d], color=colours[e], s=40)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("time per 256x256 frame (us, one core)")
-    ax.set_ylabel("RMS position error (px)")
-    ax.set_title("Tracer detectors: accuracy vs cost")
-    from matplotlib.lines import Line2D
-
-    handles = [Line2D([], [], marker=m, ls="", color="k", label=d) for d, m in markers.items()]
-    handles += [Line2D([], [], marker="o", ls="", color=c, label=e) for e, c in colours.items()]
-    ax.legend(handles=handles, fontsize=8, ncol=2)
-    ax.grid(True, which="both", alpha=0.3)
-    bx.barh(ren["effect"], ren["us_per_frame"], color=[colours[e] for e in ren["effect"]])
-    bx.set_xlabel("render time per frame (us)")
+    corpora = [c for c in ("camera", "independent") if (det["corpus"] == c).any()]
+    fig, axes = plt.subplots(1, len(corpora) + 1, figsize=(6 * len(corpora) + 4, 5.5),
+                             gridspec_kw=dict(width_ratios=[3] * len(corpora) + [2]))
+    names = list(dict.fromkeys(det["detector"]))
+    colours = {d: plt.cm.tab10(i % 10) for i, d in enumerate(names)}
+    for ax, corpus in zip(axes, corpora):
+        sub = det[det["corpus"] == corpus]
+        effects = list(dict.fromkeys(sub["effect"]))
+        width = 0.8 / max(len(names), 1)
+        for k, d in enumerate(names):
+            for subset, filled in (("all", True), ("wall", False)):
+                g = sub[(sub["detector"] == d) & (sub["subset"] == subset)].set_index("effect")
+                x = [effects.index(e) + (k - len(names) / 2 + 0.5) * width for e in g.index]
+                ax.scatter(x, g["rms_px"].clip(lower=1e-4), marker="o" if filled else "s",
+                           s=30, color=colours[d] if filled else "none",
+                           edgecolors=colours[d])
+        ax.set_yscale("log")
+        ax.set_xticks(range(len(effects)))
+        ax.set_xticklabels(effects, rotation=35, ha="right")
+        ax.axhline(0.05, color="grey", lw=0.8, ls="--")
+        ax.set_ylabel("RMS position error (px)")
+        ax.set_title({"camera": "our renderer (vision.camera)",
+                      "independent": "independent corpus (vision.corpus)"}[corpus])
+        ax.grid(True, which="both", axis="y", alpha=0.3)
+    handles = [Line2D([], [], marker="o", ls="", color=c, label=d) for d, c in colours.items()]
+    handles += [Line2D([], [], marker="o", ls="", color="k", label="all frames"),
+                Line2D([], [], marker="s", ls="", markerfacecolor="none", color="k",
+                       label="tracer at the wall")]
+    axes[0].legend(handles=handles, fontsize=7, ncol=2)
+    bx = axes[-1]
+    bx.barh(ren["effect"], ren["us_per_frame"], color="0.5")
+    bx.set_xlabel("render time per 256 x 256 frame (us, one core)")
     bx.set_title("Synthetic camera cost per effect")
     bx.invert_yaxis()
     fig.tight_layout()

@@ -4,17 +4,22 @@ As in pims, every source is a ``FrameSequence``: ``len(seq)``,
 ``seq.get_frame(i)``, ``seq.frame_shape``, ``seq.pixel_type``,
 ``seq.frame_interval_s`` and iteration (sequential, one frame at a time; the
 fast path for tracking). Frames come out as 2-D uint8 grey arrays whatever
-the file holds (colour is converted with OpenCV's BGR weights, 16-bit scaled
-by 1/257, float in [0, 1] by 255).
+the file holds (colour is converted with OpenCV's BGR weights). Deeper data
+is scaled by one factor for the whole sequence, never frame by frame:
+16-bit files by their bit depth (``bit_depth``: given, or detected from the
+first frame as the smallest of 8, 10, 12, 14, 16 bits that holds its values,
+so 12-bit data in 16-bit files is not taken as nearly black; a warning says
+what was assumed), float frames by 255 when the first frame lies in [0, 1],
+else as grey levels. Values beyond the range are clipped, with one warning.
 
 Public API
 ----------
 FrameSequence                       the abstract interface
-ArrayFrames(frames, frame_interval_s=0.02)      an in-memory stack
+ArrayFrames(frames, frame_interval_s=0.02, bit_depth=None)  an in-memory stack
 SyntheticVideo(pos_m, tracer, camera, vel_m_s)  the synthetic camera
 VideoReader(path)                   AVI/MP4/MOV/... through cv2.VideoCapture
-ImageSequenceReader(path)           a folder of PNG/TIFF/JPEG or a TIFF stack
-open_frames(path) -> FrameSequence  picks the reader from the path
+ImageSequenceReader(path, bit_depth=None)  a folder of PNG/TIFF/JPEG or a TIFF stack
+open_frames(path, bit_depth=None) -> FrameSequence  picks the reader from the path
 write_video(frames, path, fps=50)   MP4/AVI/MOV, or a folder of PNGs
 to_grey_u8(frame) -> (H, W) uint8
 
@@ -35,9 +40,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .settings import FRAME_INTERVAL_S
+
 __all__ = ["FrameSequence", "ArrayFrames", "SyntheticVideo", "VideoReader",
            "ImageSequenceReader", "open_frames", "write_video", "to_grey_u8",
-           "TruncatedVideoWarning", "VIDEO_SUFFIXES", "IMAGE_SUFFIXES"]
+           "TruncatedVideoWarning", "BitDepthWarning", "VIDEO_SUFFIXES", "IMAGE_SUFFIXES",
+           "detect_bit_depth"]
 
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".wmv", ".mpg", ".mpeg")
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
@@ -47,8 +55,95 @@ class TruncatedVideoWarning(UserWarning):
     """A video ended before the number of frames its header announced."""
 
 
-def to_grey_u8(frame) -> np.ndarray:
-    """Any image array -> (H, W) uint8 grey."""
+class BitDepthWarning(UserWarning):
+    """The bit depth or value range of the frames was assumed, or looks wrong."""
+
+
+_DEPTHS = (8, 10, 12, 14, 16)
+
+
+def detect_bit_depth(frame) -> int | None:
+    """Bit depth of integer data: the smallest of 8, 10, 12, 14, 16 holding its
+    largest value (None for float data, 8 for uint8)."""
+    a = np.asarray(frame)
+    if a.dtype == np.uint8:
+        return 8
+    if a.dtype.kind not in "ui":
+        return None
+    top = int(a.max()) if a.size else 0
+    for d in _DEPTHS:
+        if top <= 2 ** d - 1:
+            return d
+    return 16
+
+
+def _check_bit_depth(bit_depth):
+    if bit_depth is not None and (not isinstance(bit_depth, (int, np.integer))
+                                  or not 1 <= bit_depth <= 16):
+        raise ValueError(f"bit_depth = {bit_depth!r} is not allowed: None (detect) or an int "
+                         "in 1..16")
+
+
+class _Scaler:
+    """One grey-level scale for a whole sequence, fixed from its first frame."""
+
+    def __init__(self, first, bit_depth=None, source="frames"):
+        _check_bit_depth(bit_depth)
+        a = np.asarray(first)
+        self.kind = a.dtype.kind
+        self.source = source
+        self.warned_clip = False
+        self.bit_depth = bit_depth
+        self.float_scale = None
+        if a.dtype == np.uint8 or self.kind not in "uif":
+            return
+        if self.kind == "f":
+            top = float(np.nanmax(a)) if a.size else 0.0
+            if bit_depth is not None:
+                self.float_scale = 255.0 / (2 ** bit_depth - 1)
+            else:
+                self.float_scale = 255.0 if top <= 1.0 else 1.0
+                if top > 255.0:
+                    warnings.warn(f"{source}: float frames with values up to {top:g}, beyond "
+                                  "0..1 and 0..255; taken as grey levels 0..255 and clipped "
+                                  "(give --bit-depth for the range)", BitDepthWarning,
+                                  stacklevel=3)
+            return
+        if bit_depth is None:
+            self.bit_depth = detect_bit_depth(a)
+            if a.dtype.itemsize > 1 and self.bit_depth < 8 * a.dtype.itemsize:
+                warnings.warn(f"{source}: {8 * a.dtype.itemsize}-bit frames whose values reach "
+                              f"{int(a.max())}: taken as {self.bit_depth}-bit data (give "
+                              "--bit-depth to override)", BitDepthWarning, stacklevel=3)
+        elif int(a.max()) < 2 ** (bit_depth - 4):
+            warnings.warn(f"{source}: values reach only {int(a.max())} of {2 ** bit_depth - 1} "
+                          f"({bit_depth}-bit): the frames will look nearly black; is the bit "
+                          "depth right?", BitDepthWarning, stacklevel=3)
+
+    def __call__(self, a):
+        if a.dtype == np.uint8:
+            return a
+        if a.dtype.kind == "f":
+            scale = self.float_scale if self.float_scale is not None else (
+                255.0 if np.nanmax(a) <= 1.0 else 1.0)
+            v = np.rint(np.nan_to_num(a, nan=0.0) * scale)
+        else:
+            depth = self.bit_depth or 16
+            top = 2 ** depth - 1
+            if not self.warned_clip and a.size and int(a.max()) > top:
+                self.warned_clip = True
+                warnings.warn(f"{self.source}: values up to {int(a.max())} exceed the "
+                              f"{depth}-bit range; clipped", BitDepthWarning, stacklevel=3)
+            v = np.rint(np.minimum(a, top).astype(np.float32) * (255.0 / top))
+        if not self.warned_clip and (v.max() > 255 or v.min() < 0):
+            self.warned_clip = True
+            warnings.warn(f"{self.source}: values outside the grey range; clipped",
+                          BitDepthWarning, stacklevel=3)
+        return np.clip(v, 0, 255).astype(np.uint8)
+
+
+def to_grey_u8(frame, scaler=None) -> np.ndarray:
+    """Any image array -> (H, W) uint8 grey (``scaler``: a sequence's fixed scale)."""
     import cv2
 
     a = np.asarray(frame)
@@ -62,18 +157,15 @@ def to_grey_u8(frame) -> np.ndarray:
         raise ValueError(f"frame has shape {a.shape}; allowed: (H, W) grey or (H, W, 3|4) colour")
     if a.dtype == np.uint8:
         return a
-    if a.dtype == np.uint16:
-        return ((a.astype(np.uint32) + 128) // 257).astype(np.uint8)
-    if a.dtype.kind == "f":
-        scale = 255.0 if np.nanmax(a) <= 1.0 else 1.0
-        return np.clip(np.rint(a * scale), 0, 255).astype(np.uint8)
-    return np.clip(a, 0, 255).astype(np.uint8)
+    if scaler is None:
+        scaler = _Scaler(a, None if a.dtype.kind == "f" else 8 * a.dtype.itemsize)
+    return scaler(a)
 
 
 class FrameSequence(abc.ABC):
     """A sequence of grey uint8 frames (the pims reader interface)."""
 
-    frame_interval_s: float = 0.02
+    frame_interval_s: float = FRAME_INTERVAL_S
 
     @abc.abstractmethod
     def __len__(self) -> int: ...
@@ -104,17 +196,19 @@ class FrameSequence(abc.ABC):
 class ArrayFrames(FrameSequence):
     """Frames already in memory: (T, H, W) array or a list of frames."""
 
-    def __init__(self, frames, frame_interval_s: float = 0.02):
+    def __init__(self, frames, frame_interval_s: float = FRAME_INTERVAL_S,
+                 bit_depth: int | None = None):
         self._frames = frames
         self.frame_interval_s = frame_interval_s
         if len(frames) == 0:
             raise ValueError("ArrayFrames got no frames")
+        self._scale = _Scaler(frames[0], bit_depth, "frames")
 
     def __len__(self):
         return len(self._frames)
 
     def get_frame(self, i):
-        return to_grey_u8(self._frames[i])
+        return to_grey_u8(self._frames[i], self._scale)
 
     @property
     def frame_shape(self):
@@ -183,7 +277,7 @@ class VideoReader(FrameSequence):
                              "(corrupt, empty or unknown codec)")
         self._n_header = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
         fps = cap.get(cv2.CAP_PROP_FPS) or 0.0
-        self.frame_interval_s = 1.0 / fps if 0 < fps < 1e5 else 0.02
+        self.frame_interval_s = 1.0 / fps if 0 < fps < 1e5 else FRAME_INTERVAL_S
         ok, frame = cap.read()
         cap.release()
         if not ok or frame is None:
@@ -242,7 +336,8 @@ class ImageSequenceReader(FrameSequence):
     """A folder of images (PNG, TIFF, JPEG, BMP; sorted by name, numbers
     numerically) or one multi-page TIFF stack."""
 
-    def __init__(self, path, frame_interval_s: float = 0.02):
+    def __init__(self, path, frame_interval_s: float = FRAME_INTERVAL_S,
+                 bit_depth: int | None = None):
         import cv2
 
         self.path = Path(path)
@@ -262,6 +357,8 @@ class ImageSequenceReader(FrameSequence):
                                  "not an image)")
             self.files = [self.path] * len(pages)
             self._stack = pages
+        self._scale = _Scaler(self._raw(0), bit_depth, str(self.path))
+        self.bit_depth = self._scale.bit_depth
         self._shape = self.get_frame(0).shape
 
     def __len__(self):
@@ -271,25 +368,34 @@ class ImageSequenceReader(FrameSequence):
     def frame_shape(self):
         return self._shape
 
-    def get_frame(self, i):
+    def _raw(self, i):
         import cv2
 
         if self._stack is not None:
-            return to_grey_u8(self._stack[i])
+            return self._stack[i]
         f = self.files[i]
         img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
         if img is None:
             raise ValueError(f"cannot read image {f} (corrupt or not an image)")
-        return to_grey_u8(img)
+        return img
+
+    def get_frame(self, i):
+        return to_grey_u8(self._raw(i), self._scale)
 
 
-def open_frames(path, frame_interval_s: float | None = None) -> FrameSequence:
-    """A FrameSequence for a video file, an image folder or a TIFF stack/image."""
+def open_frames(path, frame_interval_s: float | None = None,
+                bit_depth: int | None = None) -> FrameSequence:
+    """A FrameSequence for a video file, an image folder or a TIFF stack/image.
+
+    ``bit_depth``: of 16-bit or float images (None: detected, see the module
+    docstring); videos are 8-bit.
+    """
     p = Path(path)
     if not p.exists():
         raise FileNotFoundError(f"no such file or folder: {p}")
+    _check_bit_depth(bit_depth)
     if p.is_dir() or p.suffix.lower() in IMAGE_SUFFIXES:
-        seq = ImageSequenceReader(p)
+        seq = ImageSequenceReader(p, bit_depth=bit_depth)
     else:
         seq = VideoReader(p)
     if frame_interval_s is not None:

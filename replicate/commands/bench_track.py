@@ -1,48 +1,88 @@
-"""``replicate bench track``: what tracker accuracy costs in time.
+"""``replicate bench track``: what tracker accuracy costs in time, on two corpora.
 
-Renders random scenes (tracer anywhere, against the wall, touching white
-spheres) clean and with each image effect, runs every detector on the same
-frames, and prints RMS / max error (px against the renderer's exact ground
-truth), detection rate and microseconds per frame on one core, plus the
-synthetic camera's cost per effect. Writes a plot (RMS vs us/frame).
+Our renderer (``vision.camera``: random scenes, tracer anywhere, against the
+wall, touching white spheres; clean and with each image effect) and an
+independent corpus (``vision.corpus``: another renderer with shaded spheres,
+shadows, vignetting, perspective, other sizes and scales, Poisson noise and
+real codecs). Every detector runs on the same frames; the table gives RMS /
+max error (px against exact ground truth) for all frames and for the wall
+frames, detection rate, false detections on frames without a tracer,
+ambiguous frames flagged, and microseconds per frame on one core; then the
+synthetic camera's cost per effect and the ring calibration's error on the
+independent setups.
+
+Files are written only where asked: ``--out DIR`` writes DIR/bench_track.png
+and DIR/bench_track.csv; ``--plot PATH`` / ``--csv PATH`` name them one by
+one. Without any of these nothing is written.
 """
 
 from __future__ import annotations
 
 
 def add_parser(bench_subparsers):
-    p = bench_subparsers.add_parser("track", help="tracker accuracy vs time, render cost",
+    p = bench_subparsers.add_parser("track", help="tracker accuracy vs time on two corpora",
                                     description=__doc__)
     p.add_argument("--frames", type=int, default=300, help="random scenes per effect")
     p.add_argument("--white", type=int, default=12, help="white spheres per scene")
+    p.add_argument("--corpus-frames", type=int, default=28,
+                   help="independent-corpus frames per setup (0 = skip that corpus)")
     p.add_argument("--detectors", default=None, help="comma-separated (default: all)")
     p.add_argument("--effects", default=None, help="comma-separated (default: all)")
+    p.add_argument("--corpus-effects", default=None,
+                   help="comma-separated independent-corpus effects (default: all)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--plot", default="bench_track.png", help="plot path")
-    p.add_argument("--csv", default=None, help="also write the table as CSV")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="folder for bench_track.png and bench_track.csv (default: none)")
+    p.add_argument("--plot", default=None, help="plot path (default: none, or DIR/...)")
+    p.add_argument("--csv", default=None, help="table path (default: none, or DIR/...)")
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
+    from pathlib import Path
+
     import pandas as pd
 
-    from vision.bench import DEFAULT_DETECTORS, EFFECTS, bench_track, plot_bench
+    from vision.bench import CORPUS_EFFECTS, DEFAULT_DETECTORS, EFFECTS, bench_track, plot_bench
 
     detectors = args.detectors.split(",") if args.detectors else DEFAULT_DETECTORS
     effects = args.effects.split(",") if args.effects else tuple(EFFECTS)
+    corpus_effects = (args.corpus_effects.split(",") if args.corpus_effects
+                      else CORPUS_EFFECTS)
+    plot, csv = args.plot, args.csv
+    if args.out is not None:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        plot = plot or str(out / "bench_track.png")
+        csv = csv or str(out / "bench_track.csv")
     df = bench_track(n_frames=args.frames, n_white=args.white, detectors=detectors,
-                     effects=effects, seed=args.seed, repeat=args.repeat, progress=True)
-    with pd.option_context("display.width", 160, "display.max_rows", 500,
+                     effects=effects, seed=args.seed, repeat=args.repeat, progress=True,
+                     corpus_frames=args.corpus_frames, corpus_effects=corpus_effects)
+    cols = ["detector", "effect", "subset", "rms_px", "max_px", "detect_rate",
+            "false_detections", "n_false_frames", "ambiguous_flagged", "n_two_frames",
+            "us_per_frame"]
+    with pd.option_context("display.width", 200, "display.max_rows", 1000,
                            "display.float_format", "{:.4g}".format):
-        det = df[df["kind"] == "detect"].drop(columns="kind")
-        print(det.to_string(index=False))
+        det = df[df["kind"] == "detect"]
+        for corpus, title in (("camera", "our renderer (vision.camera)"),
+                              ("independent", "independent corpus (vision.corpus)")):
+            sub = det[det["corpus"] == corpus]
+            if len(sub):
+                print(f"\n{title}:")
+                print(sub[cols].to_string(index=False))
         ren = df[df["kind"] == "render"][["effect", "us_per_frame", "frames_per_s"]]
         print("\nrender cost per frame:")
         print(ren.to_string(index=False))
-    print(f"\nplot: {plot_bench(df, args.plot)}")
-    if args.csv:
-        df.to_csv(args.csv, index=False)
-        print(f"table: {args.csv}")
+        cal = df[df["kind"] == "calibrate"]
+        if len(cal):
+            print("\nring calibration on the independent setups (error vs the exact ellipse):")
+            print(cal[["setup", "err_cx_px", "err_cy_px", "err_scale", "sigma_c_px",
+                       "sigma_scale", "axis_ratio"]].to_string(index=False))
+    if plot:
+        print(f"\nplot: {plot_bench(df, plot)}")
+    if csv:
+        df.to_csv(csv, index=False)
+        print(f"table: {csv}")
     return 0

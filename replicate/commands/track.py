@@ -2,10 +2,16 @@
 
 VIDEO is a video file (AVI, MP4, MOV, ... via OpenCV), a folder of
 PNG/TIFF/JPEG images or a TIFF stack. The dish is calibrated from the first
-frame's dark ring (centre, radius; px/mm from R = 50 mm) unless given. The CSV
-has one row per frame: frame, x, y (px, image coordinates as trackpy), t_s,
-x_mm, y_mm (dish centre, y up), found; the calibration is printed and written
-next to it as OUT.calibration.json.
+frame's dark ring (centre, ellipse, scale from R = 50 mm, with their
+uncertainty) unless ``--calibration FILE`` gives a saved one or the centre /
+scale are given. The CSV has one row per frame: frame, x, y (px, image
+coordinates as trackpy), t_s, x_mm, y_mm (dish centre, y up), found,
+ambiguous (two tracer-like dark blobs: no position, never a guess). The
+calibration is printed and written next to it as OUT.calibration.json, which
+``--calibration`` reads back for the next video from the same camera.
+Frames of another size than the calibration's are refused. 16-bit and float
+images are scaled by one factor for the whole sequence: their bit depth is
+detected from the first frame unless ``--bit-depth`` gives it.
 """
 
 from __future__ import annotations
@@ -17,14 +23,19 @@ def add_parser(subparsers):
     p.add_argument("video", help="video file, image folder or TIFF stack")
     p.add_argument("--out", required=True, help="output CSV")
     p.add_argument("--detector", default="improved",
-                   choices=["improved", "paper", "paper-literal", "opencv", "trackpy"])
+                   choices=["improved", "paper", "paper-plain", "paper-literal", "opencv",
+                            "skimage", "trackpy"])
     p.add_argument("--threshold", type=float, default=None, help="threshold T, grey levels")
+    p.add_argument("--calibration", default=None, metavar="FILE",
+                   help="a saved calibration (OUT.calibration.json of an earlier track)")
     p.add_argument("--center", type=float, nargs=2, default=None, metavar=("X", "Y"),
                    help="dish centre in px (overrides calibration)")
     p.add_argument("--px-per-mm", type=float, default=None, help="scale (overrides calibration)")
     p.add_argument("--dish-radius-px", type=float, default=None,
                    help="dish inner radius in px (overrides calibration)")
     p.add_argument("--dish-radius-mm", type=float, default=50.0)
+    p.add_argument("--bit-depth", type=int, default=None,
+                   help="bit depth of 16-bit / float images (default: detected from the data)")
     p.add_argument("--frame-interval", type=float, default=None, metavar="SECONDS",
                    help="time between frames (default: from the video, else 0.02 s)")
     p.set_defaults(func=run)
@@ -36,12 +47,27 @@ def run(args) -> int:
     import warnings
 
     import vision
-    from vision.io import TruncatedVideoWarning
+    from vision.io import BitDepthWarning, TruncatedVideoWarning
 
-    seq = vision.open_frames(args.video)
-    first = seq.get_frame(0)
-    cal = vision.calibrate(first, dish_radius_mm=args.dish_radius_mm, center_px=args.center,
-                           px_per_mm=args.px_per_mm, dish_radius_px=args.dish_radius_px)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", BitDepthWarning)
+        seq = vision.open_frames(args.video, bit_depth=args.bit_depth)
+        first = seq.get_frame(0)
+    for w in caught:
+        print(f"warning: {w.message}")
+    if args.calibration is not None:
+        if args.center is not None or args.px_per_mm is not None or args.dish_radius_px:
+            raise ValueError("--calibration is given with --center / --px-per-mm / "
+                             "--dish-radius-px; allowed: one or the other")
+        cal = vision.Calibration.load(args.calibration)
+        cal.check_frame(first.shape)
+    else:
+        cal = vision.calibrate(first, dish_radius_mm=args.dish_radius_mm, center_px=args.center,
+                               px_per_mm=args.px_per_mm, dish_radius_px=args.dish_radius_px)
+        if cal.frame_shape is None:
+            import dataclasses
+
+            cal = dataclasses.replace(cal, frame_shape=first.shape[:2])
     print(f"calibration: {cal.describe()}")
     options = {}
     if args.threshold is not None:
@@ -50,6 +76,7 @@ def run(args) -> int:
         options["threshold"] = args.threshold
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", TruncatedVideoWarning)
+        warnings.simplefilter("always", BitDepthWarning)
         df = vision.track_frames(seq, detector=args.detector, calibration=cal,
                                  frame_interval_s=args.frame_interval, progress=True,
                                  **options)
@@ -60,6 +87,9 @@ def run(args) -> int:
         json.dump(dict(df.attrs["calibration"], detector=args.detector, video=str(args.video),
                        frame_interval_s=df.attrs["frame_interval_s"]), f, indent=2)
     n = len(df)
+    n_amb = int(df["ambiguous"].sum())
     print(f"{n} frames, tracer found in {int(df['found'].sum())} "
-          f"({100 * df['found'].mean() if n else 0:.1f} %); wrote {args.out}")
+          f"({100 * df['found'].mean() if n else 0:.1f} %)"
+          + (f", {n_amb} ambiguous (two dark blobs: column 'ambiguous')" if n_amb else "")
+          + f"; wrote {args.out}")
     return 0

@@ -113,6 +113,30 @@ def px(frame, axis, fixed, i):
     return frame[fixed, i] if axis == 0 else frame[i, fixed]
 
 
+@njit(cache=True)
+def median_u8(frame, cx, cy, m11, m12, m22, rows, cols):
+    """Median grey value of the lattice's pixels inside the dish (histogram)."""
+    h, w = frame.shape
+    hist = np.zeros(256, np.int64)
+    total = 0
+    for axis in range(2):
+        lines = rows if axis == 0 else cols
+        for k in range(lines.shape[0]):
+            fixed = lines[k]
+            lo, hi, on_frame = axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22)
+            for i in range(lo, hi + 1):
+                hist[px(frame, axis, fixed, i)] += 1
+                total += 1
+    if total == 0:
+        return -1.0
+    acc = 0
+    for v in range(256):
+        acc += hist[v]
+        if 2 * acc >= total:
+            return float(v)
+    return 255.0
+
+
 @functools.lru_cache(maxsize=8)
 def interior_mask(shape, cal, margin_px):
     """uint8 mask (255 inside) of the dish interior shrunk by ``margin_px``."""

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
-                     interior, lattice_lines, px, tracer_form)
+                     interior, lattice_lines, median_u8, px, tracer_form)
 
 __all__ = ["detect_improved", "improved_status"]
 
@@ -132,30 +132,6 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark, threshold):
     for i in range(a - m + 1, a + m + 1):
         cov += (bg - px(frame, axis, fixed, i)) * inv
     return (a - m + 0.5) + cov, True
-
-
-@njit(cache=True)
-def _median_u8(frame, cx, cy, m11, m12, m22, rows, cols):
-    """Median grey value of the lattice's pixels inside the dish (histogram)."""
-    h, w = frame.shape
-    hist = np.zeros(256, np.int64)
-    total = 0
-    for axis in range(2):
-        lines = rows if axis == 0 else cols
-        for k in range(lines.shape[0]):
-            fixed = lines[k]
-            lo, hi, on_frame = axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22)
-            for i in range(lo, hi + 1):
-                hist[px(frame, axis, fixed, i)] += 1
-                total += 1
-    if total == 0:
-        return -1.0
-    acc = 0
-    for v in range(256):
-        acc += hist[v]
-        if 2 * acc >= total:
-            return float(v)
-    return 255.0
 
 
 @njit(cache=True)
@@ -330,7 +306,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                      threshold_in, m, n_chords, step, outlier_px, wall_px):
-    bg = _median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
+    bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
     threshold = 0.5 * bg if threshold_in < 0 else threshold_in

@@ -17,9 +17,11 @@ y1, y2. A dark run that reaches the end of the interior is closed there.
     dark run is the tracer: a dust speck is taken for it, and a specular
     highlight splits the tracer's run in two.
 "paper" (default, ``robust=True``)
-    The same scan with two cheap checks: bright gaps shorter than 0.4
-    diameters inside a run are bridged (the highlight), and a run must be
-    0.25 .. 1.3 diameters long to be the tracer (dust specks are a few px).
+    The same scan with three cheap checks: T is half the floor's median
+    level on the lattice (not a fixed 100, which is wrong for another
+    camera's exposure), bright gaps shorter than 0.4 diameters inside a run
+    are bridged (the highlight), and a run must be 0.25 .. 1.3 diameters
+    long to be the tracer (dust specks are a few px).
     All lines are scanned: tracer-sized runs that lie more than a diameter
     from the chosen one mean two dark blobs, and the frame is reported
     ambiguous rather than resolved by scan order.
@@ -33,9 +35,13 @@ import numpy as np
 from numba import njit
 
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, interior,
-                     lattice_lines, px)
+                     lattice_lines, median_u8, px)
 
-__all__ = ["detect_paper", "detect_paper_plain", "detect_paper_literal", "paper_status"]
+__all__ = ["detect_paper", "detect_paper_plain", "detect_paper_literal", "paper_status",
+           "PAPER_THRESHOLD"]
+
+# The paper's fixed threshold T (grey levels) for its 8-bit camera.
+PAPER_THRESHOLD = 100.0
 
 
 @njit(cache=True)
@@ -112,6 +118,11 @@ def _scan_axis(frame, axis, lines, cx, cy, m11, m12, m22, threshold, literal, ro
 
 @njit(cache=True)
 def _paper_kernel(frame, cx, cy, m11, m12, m22, rows, cols, threshold, literal, robust, diam):
+    if threshold < 0:
+        floor = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
+        if floor < 20.0:
+            return NAN, NAN, MISSING  # too dark to see a black tracer
+        threshold = 0.5 * floor
     min_len = 0.25 * diam
     max_len = 1.3 * diam if robust else 1.5 * diam
     gap_max = int(0.4 * diam)
@@ -126,17 +137,19 @@ def _paper_kernel(frame, cx, cy, m11, m12, m22, rows, cols, threshold, literal, 
     return xc, yc, FOUND
 
 
-def paper_status(frame, calibration, threshold: float = 100.0, literal: bool = False,
+def paper_status(frame, calibration, threshold: float | None = None, literal: bool = False,
                  robust: bool = True, margin_px: float = 2.0):
     """(x, y, status): the detector and its status code (FOUND, MISSING, AMBIGUOUS)."""
     check_frame(frame)
+    if threshold is None:
+        threshold = -1.0 if robust else PAPER_THRESHOLD
     rows, cols = lattice_lines(calibration.cx, calibration.cy, calibration.px_per_mm)
     cx, cy, m11, m12, m22 = interior(calibration, margin_px)
     return _paper_kernel(frame, cx, cy, m11, m12, m22, rows, cols, float(threshold),
                          bool(literal), bool(robust), 2.0 * calibration.sphere_radius_px)
 
 
-def detect_paper(frame: np.ndarray, calibration, threshold: float = 100.0,
+def detect_paper(frame: np.ndarray, calibration, threshold: float | None = None,
                  literal: bool = False, robust: bool = True,
                  margin_px: float = 2.0) -> tuple[float, float]:
     """The paper's 10 x 10 scan-line detector (Fig. 3, Eq. 1).
@@ -148,8 +161,10 @@ def detect_paper(frame: np.ndarray, calibration, threshold: float = 100.0,
         Dish centre and radius in px; lines sit at about the centre +-10
         ... +-90 px, an integer spacing of 20 px (scaled by px_per_mm / 2.14
         for other cameras) from one rounded origin (``lattice_lines``).
-    threshold : float
-        T, grey levels; a pixel is tracer where it is below T.
+    threshold : float or None
+        T, grey levels; a pixel is tracer where it is below T. None: half
+        the median grey level of the lattice's pixels (robust), the paper's
+        T = 100 (``robust=False``).
     literal : bool
         Eq. (1) read literally: x2, y2 are the first pixels back above T
         (bias +1/2 px in x, -1/2 px in y). Default: the boundary pixel.
