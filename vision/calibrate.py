@@ -196,7 +196,7 @@ def _grey(frame) -> np.ndarray:
     return a
 
 
-def _rim_points(img: np.ndarray, n_rays: int = 360):
+def _rim_points(img: np.ndarray, n_rays: int = 180):
     """Sub-pixel points on the dish's inner rim, and a first centre and radius.
 
     The floor is the largest light region that does not touch the image
