@@ -115,3 +115,74 @@ def test_render_validation():
         render_frames(np.zeros((3, 2, 2)), 5, CAM)
     with pytest.raises(ValueError, match="vel_m_s"):
         render_frames(np.zeros((3, 2, 2)), 0, CAM.with_effects(motion_blur=True))
+
+
+def _scene(n=40, seed=4):
+    from vision import random_scenes
+
+    return random_scenes(n, 12, seed=seed, speed_m_s=0.1)
+
+
+def test_noise_statistics_match_a_numpy_gaussian():
+    # The sensor noise (two precomputed normal tables, per-frame offsets) against
+    # the independent reference, numpy's normal generator added to the same
+    # noiseless frames and quantised the same way: same mean, same std, same
+    # distribution (two-sample KS), no correlation between neighbouring pixels
+    # or between frames at the same pixel.
+    from scipy import stats
+
+    pos, vel = _scene()
+    cam = CAM.with_effects(noise_sigma=3.0, motion_blur=True)
+    noisy = np.stack(list(render_frames(pos, 0, cam, vel))).astype(float)
+    clean = np.stack(list(render_frames(pos, 0, cam.with_effects(noise_sigma=0.0),
+                                        vel))).astype(float)
+    rng = np.random.default_rng(1)
+    ref = np.clip(np.floor(clean + rng.normal(0, 3.0, clean.shape) + 0.5), 0, 255)
+    d_new, d_ref = (noisy - clean).ravel(), (ref - clean).ravel()
+    assert abs(d_new.mean()) < 0.01 and abs(d_new.std() / d_ref.std() - 1) < 0.01
+    assert stats.ks_2samp(d_new[::7], d_ref[::7]).pvalue > 1e-3
+    resid = noisy - clean
+    assert abs(np.corrcoef(resid[:, :, :-1].ravel(), resid[:, :, 1:].ravel())[0, 1]) < 0.01
+    assert abs(np.corrcoef(resid[:-1].ravel(), resid[1:].ravel())[0, 1]) < 0.01
+
+
+def test_a_frame_rendered_alone_equals_the_streamed_one():
+    from vision import SyntheticVideo
+
+    pos, vel = _scene(6)
+    video = SyntheticVideo(pos, 0, CAM.with_effects(noise_sigma=2.0, motion_blur=True), vel)
+    streamed = list(video)
+    assert all(np.array_equal(video.get_frame(k), streamed[k]) for k in (0, 3, 5))
+
+
+def test_rim_band_drawing_equals_the_full_per_pixel_sum():
+    # The white spheres are drawn by integrating only each disc's rim band;
+    # the reference evaluates the signed-distance coverage at every pixel of
+    # the frame for every sub-position (numpy, no shortcuts).
+    from vision.camera import _background, _sub_positions_px
+
+    pos, vel = _scene(3)
+    cam = CAM.with_effects(motion_blur=True, outline_depth=25.0, white_contrast=6.0)
+    frames = list(render_frames(pos, None, cam, vel))
+    k_mm = 1000 * cam.px_per_mm
+    pos_px = cam.to_px(pos)
+    vel_px = np.stack([k_mm * vel[..., 0], -k_mm * vel[..., 1]], axis=-1)
+    sub = _sub_positions_px(pos_px, vel_px, cam)
+    stride = -(-sub.shape[2] // 4)
+    sub = sub[:, :, stride // 2::stride] if stride > 1 else sub
+    albedo, _ = _background(cam)
+    jj, ii = np.mgrid[0:256, 0:256]
+    r, r_in = cam.sphere_radius_px, cam.sphere_radius_px - cam.outline_width_px
+    for f in range(len(frames)):
+        img = albedo.astype(np.float64).copy()
+        for s in range(sub.shape[1]):
+            acc = np.zeros((256, 256))
+            for q in range(sub.shape[2]):
+                d = np.hypot(ii - sub[f, s, q, 0], jj - sub[f, s, q, 1])
+                a = np.clip(r + 0.5 - d, 0, 1)
+                a_in = np.clip(r_in + 0.5 - d, 0, 1)
+                acc += cam.white_contrast * a - cam.outline_depth * (a - a_in)
+            img += acc / sub.shape[2]
+        ref = np.clip(np.floor(img + 0.5), 0, 255)
+        diff = np.abs(ref - frames[f])
+        assert diff.max() <= 1 and (diff > 0).mean() < 1e-3  # float32 buffer vs float64
