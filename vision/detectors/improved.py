@@ -204,10 +204,11 @@ def _from_lengths(fixed, half, nf, kappa):
     A chord at ``f`` (its line's coordinate) across an ellipse centred at c
     has half-length h with h^2 = A - kappa (f - c)^2, so
     h^2 + kappa f^2 = (A - kappa c^2) + 2 kappa c f is linear in f: a least
-    squares line gives c. Needs three chords spread over at least a radius.
+    squares line gives c, and A (the outline's size: A = r^2 for a circle).
+    Needs three chords. Returns (c, A).
     """
     if nf < 3:
-        return NAN
+        return NAN, NAN
     sf = 0.0
     sy = 0.0
     for i in range(nf):
@@ -221,9 +222,20 @@ def _from_lengths(fixed, half, nf, kappa):
         df = fixed[i] - mf
         sxx += df * df
         sxy += df * (half[i] * half[i] + kappa * fixed[i] * fixed[i] - my)
-    if sxx < 1e-9 or nf < 3:
-        return NAN
-    return 0.5 * (sxy / sxx) / kappa
+    if sxx < 1e-9:
+        return NAN, NAN
+    slope = sxy / sxx
+    c = 0.5 * slope / kappa
+    return c, (my - slope * mf) + kappa * c * c
+
+
+@njit(cache=True, inline="always")
+def _cut_axis(from_lengths, from_ends):
+    """A cut axis' coordinate: the mean of the two estimates where both exist
+    (their errors, from chord-length and edge biases, partly cancel)."""
+    if math.isfinite(from_lengths) and math.isfinite(from_ends):
+        return 0.5 * (from_lengths + from_ends)
+    return from_lengths if math.isfinite(from_lengths) else from_ends
 
 
 @njit(cache=True)
@@ -246,6 +258,9 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
     lenv = np.empty((2, nmax))
     one = np.empty((2, 2 * nmax))
     onew = np.empty((2, 2 * nmax))
+    oside = np.empty((2, 2 * nmax))
+    od = np.empty((2, 2 * nmax))
+    one_est = np.empty(2 * nmax)
     det = n11 * n22 - n12 * n12
     kappa0 = det / (n11 * n11)  # rows: half-length^2 falls with the row's offset
     kappa1 = det / (n22 * n22)
@@ -276,24 +291,40 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
                         lenv[axis, nm[axis]] = 0.5 * length
                         nm[axis] += 1
                         continue
-                # One end cut by the wall: the clean end and the known outline.
+                # One end cut by the wall: keep the clean end, its side and offset.
                 if lok != rok and hc > 0.6 * r:
-                    if lok:
-                        one[axis, no[axis]] = left - off + hc
-                    else:
-                        one[axis, no[axis]] = right - off - hc
-                    onew[axis, no[axis]] = hc
+                    one[axis, no[axis]] = left - off if lok else right - off
+                    oside[axis, no[axis]] = 1.0 if lok else -1.0
+                    od[axis, no[axis]] = d
                     no[axis] += 1
         xn = _robust_mean(mids[0, :nm[0]], wts[0, :nm[0]], outlier_px)
         yn = _robust_mean(mids[1, :nm[1]], wts[1, :nm[1]], outlier_px)
-        if nm[0] == 0:
-            xn = _from_lengths(fixv[1], lenv[1], nm[1], kappa1)
-            if not math.isfinite(xn) and no[0] > 0:
-                xn = _robust_mean(one[0, :no[0]], onew[0, :no[0]], 2.0 * outlier_px)
-        if nm[1] == 0:
-            yn = _from_lengths(fixv[0], lenv[0], nm[0], kappa0)
-            if not math.isfinite(yn) and no[1] > 0:
-                yn = _robust_mean(one[1, :no[1]], onew[1, :no[1]], 2.0 * outlier_px)
+        for axis in range(2):
+            if nm[axis] > 0:
+                continue
+            # The cut axis: from the other axis' full chords' lengths, and from the
+            # clean ends with the outline scaled to the size those lengths measure
+            # (a sphere is nearer the camera than the floor the scale is set on).
+            other = 1 - axis
+            kap = kappa1 if axis == 0 else kappa0
+            c_len, a_len = _from_lengths(fixv[other], lenv[other], nm[other], kap)
+            a_model = 1.0 / (n22 if axis == 0 else n11)
+            s2 = 1.0
+            if math.isfinite(a_len) and a_len > 0:
+                s2 = min(max(a_len / a_model, 0.94), 1.06)
+            for k in range(no[axis]):
+                if axis == 0:
+                    off2, hc2 = half_chord(od[axis, k], n11 / s2, n12 / s2, n22 / s2)
+                else:
+                    off2, hc2 = half_chord(od[axis, k], n22 / s2, n12 / s2, n11 / s2)
+                one_est[k] = one[axis, k] + oside[axis, k] * hc2
+                onew[axis, k] = hc2
+            c_end = _robust_mean(one_est[:no[axis]], onew[axis, :no[axis]], 2.0 * outlier_px)
+            est = _cut_axis(c_len, c_end)
+            if axis == 0:
+                xn = est
+            else:
+                yn = est
         if not (math.isfinite(xn) and math.isfinite(yn)):
             return NAN, NAN, False
         if abs(xn - x0) > r or abs(yn - y0) > r:
