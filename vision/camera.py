@@ -337,6 +337,15 @@ def _draw_white(buf, sub_px, skip, r, contrast, outline_depth, outline_w):
                 buf[j, i] += acc * inv_k
 
 
+@njit(cache=True, inline="always")
+def _corner(ax, ay, sx, sy, xc, ix, ixc, r):
+    """``_disc_corner_area`` from precomputed |x|, |y| (clipped at r), signs,
+    sqrt(r^2 - y^2) and the circle integrals at x and at that value."""
+    if ax * ax + ay * ay <= r * r:
+        return sx * sy * ax * ay
+    return sx * sy * (ay * xc + ix - ixc)
+
+
 @njit(cache=True)
 def _draw_tracer(buf, sub_px, r, level, hl_peak, hl_dx, hl_dy, hl_sigma):
     """Composite the black tracer (exact coverage, optional highlight) onto buf.
@@ -345,7 +354,10 @@ def _draw_tracer(buf, sub_px, r, level, hl_peak, hl_dx, hl_dy, hl_sigma):
     The tracer's albedo is ``level`` plus a Gaussian highlight of peak
     ``hl_peak`` centred at (hl_dx, hl_dy) px from the tracer centre. Without
     a highlight, pixels inside the disc at every sub-position are set to
-    ``level`` directly; the rim band is integrated exactly.
+    ``level`` directly. The rim band is integrated exactly: the coverage of
+    a pixel is four corner areas (``_disc_corner_area``) whose circle
+    integrals depend on the corner's column or row alone, so they are
+    computed once per grid line and sub-position, not once per pixel.
     """
     h, w = buf.shape
     k = sub_px.shape[0]
@@ -356,27 +368,74 @@ def _draw_tracer(buf, sub_px, r, level, hl_peak, hl_dx, hl_dy, hl_sigma):
     inv_2s2 = 1.0 / (2.0 * hl_sigma * hl_sigma)
     j0 = max(int(math.ceil(my - r_out)), 0)
     j1 = min(int(math.floor(my + r_out)), h - 1)
+    i0 = max(int(math.ceil(mx - r_out)), 0)
+    i1 = min(int(math.floor(mx + r_out)), w - 1)
+    if j1 < j0 or i1 < i0:
+        return
+    nc = i1 - i0 + 2
+    nr = j1 - j0 + 2
+    # per sub-position and grid line: |coordinate| clipped at r, its sign, integrals
+    ax = np.empty((k, nc))
+    sx = np.empty((k, nc))
+    ix = np.empty((k, nc))
+    ay = np.empty((k, nr))
+    sy = np.empty((k, nr))
+    xc = np.empty((k, nr))
+    ixc = np.empty((k, nr))
+    for q in range(k):
+        for c in range(nc):
+            x = i0 - 0.5 + c - sub_px[q, 0]
+            sx[q, c] = -1.0 if x < 0.0 else 1.0
+            a = min(abs(x), r)
+            ax[q, c] = a
+            ix[q, c] = _circle_integral(a, r)
+        for c in range(nr):
+            y = j0 - 0.5 + c - sub_px[q, 1]
+            sy[q, c] = -1.0 if y < 0.0 else 1.0
+            a = min(abs(y), r)
+            ay[q, c] = a
+            x_c = math.sqrt(r * r - a * a)
+            xc[q, c] = x_c
+            ixc[q, c] = _circle_integral(x_c, r)
+    lim_in = (r - 0.7072) ** 2 if r > 0.7072 else -1.0
+    lim_out = (r + 0.7072) ** 2
     for j in range(j0, j1 + 1):
         dyc = j - my
-        i0, i1 = _row_span(dyc, r_out, mx, w)
+        a0, a1 = _row_span(dyc, r_out, mx, w)
         k0, k1 = _row_span(dyc, r_full, mx, w)
-        for i in range(i0, i1 + 1):
+        jj = j - j0
+        for i in range(a0, a1 + 1):
             if k0 <= i <= k1:
                 buf[j, i] = level
                 continue
             under = buf[j, i]
             acc = 0.0
+            ii = i - i0
             for q in range(k):
                 dx = i - sub_px[q, 0]
                 dy = j - sub_px[q, 1]
-                a = _disc_pixel_coverage(dx, dy, r)
-                if a > 0.0:
-                    albedo = level
-                    if hl_peak != 0.0:
-                        ex = dx - hl_dx
-                        ey = dy - hl_dy
-                        albedo += hl_peak * math.exp(-(ex * ex + ey * ey) * inv_2s2)
-                    acc += a * (albedo - under)
+                d2 = dx * dx + dy * dy
+                if d2 <= lim_in:
+                    a = 1.0
+                elif d2 >= lim_out:
+                    continue
+                else:
+                    a = (_corner(ax[q, ii + 1], ay[q, jj + 1], sx[q, ii + 1], sy[q, jj + 1],
+                                 xc[q, jj + 1], ix[q, ii + 1], ixc[q, jj + 1], r)
+                         - _corner(ax[q, ii], ay[q, jj + 1], sx[q, ii], sy[q, jj + 1],
+                                   xc[q, jj + 1], ix[q, ii], ixc[q, jj + 1], r)
+                         - _corner(ax[q, ii + 1], ay[q, jj], sx[q, ii + 1], sy[q, jj],
+                                   xc[q, jj], ix[q, ii + 1], ixc[q, jj], r)
+                         + _corner(ax[q, ii], ay[q, jj], sx[q, ii], sy[q, jj],
+                                   xc[q, jj], ix[q, ii], ixc[q, jj], r))
+                    if a <= 0.0:
+                        continue
+                albedo = level
+                if hl_peak != 0.0:
+                    ex = dx - hl_dx
+                    ey = dy - hl_dy
+                    albedo += hl_peak * math.exp(-(ex * ex + ey * ey) * inv_2s2)
+                acc += a * (albedo - under)
             buf[j, i] = under + acc * inv_k
 
 
