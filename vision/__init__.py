@@ -7,7 +7,7 @@ imports ``sim``, ``analysis`` or ``replicate``.
 
 Public API
 ----------
-Camera(width=256, height=256, px_per_mm=2.14, ..., effects off)
+Camera(width, height, px_per_mm, ..., effects off)  (defaults: vision.settings)
     frozen description of the camera and image effects.
 render_frames(pos_m, tracer=0, camera=Camera(), vel_m_s=None) -> Iterator[ndarray]
     uint8 (H, W) frames one at a time; pos_m (T, N, 2|3) m, vel_m_s (T, N, 2|3) m/s.
@@ -16,7 +16,7 @@ render_frame(pos_m, tracer=0, camera=Camera(), vel_m_s=None) -> ndarray
 tracer_truth_px(pos_m, tracer, camera=Camera()) -> (T, 2) ndarray
     exact ground truth (x, y) px.
 track_frames(frames, detector="improved", calibration=None,
-             frame_interval_s=0.02, progress=False, total=None, **options) -> DataFrame
+             frame_interval_s=FRAME_INTERVAL_S, progress=False, total=None, **options)
     the Track; the calibration used is in df.attrs["calibration"].
 Calibration(cx, cy, px_per_mm, dish_radius_px, ...), calibrate(frames, ...)
     dish centre and scale from the dark ring, with user overrides.
@@ -29,7 +29,11 @@ frame_shape, pixel_type, iteration, frame_interval_s) for real video,
 image folders / TIFF stacks and the synthetic camera.
 write_video(frames, path, fps) -> number of frames written (MP4/AVI/PNG folder).
 random_scenes(n_frames, n_white, seed, ...) -> (pos_m, vel_m_s) test scenes.
-bench_track(...) -> DataFrame (in vision.bench; the accuracy-vs-time benchmark).
+bench_track(...) -> DataFrame (in vision.bench; the accuracy-vs-time benchmark
+    on our renderer and on the independent corpus).
+vision.corpus: an independent frame generator (no code shared with the
+    camera) with exact truth: perspective, shading, shadows, codecs.
+vision.settings: the paper's camera constants (256 px, 2.14 px/mm, 20 ms).
 """
 
 from .calibrate import Calibration, calibrate

@@ -53,6 +53,8 @@ from collections.abc import Iterator
 import numpy as np
 from numba import njit
 
+from .settings import EXPOSURE_S, FRAME_INTERVAL_S, FRAME_SIZE_PX, PX_PER_MM
+
 __all__ = ["Camera", "render_frames", "render_frame", "tracer_truth_px"]
 
 
@@ -112,12 +114,12 @@ class Camera:
         Seed for noise and dust.
     """
 
-    width: int = 256
-    height: int = 256
-    px_per_mm: float = 2.14
+    width: int = FRAME_SIZE_PX
+    height: int = FRAME_SIZE_PX
+    px_per_mm: float = PX_PER_MM
     center_px: tuple[float, float] | None = None
-    frame_interval_s: float = 0.02
-    exposure_s: float = 0.01
+    frame_interval_s: float = FRAME_INTERVAL_S
+    exposure_s: float = EXPOSURE_S
     dish_radius_mm: float = 50.0
     sphere_radius_mm: float = 5.0
     wall_thickness_mm: float = 6.0
