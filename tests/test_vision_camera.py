@@ -131,7 +131,7 @@ def test_noise_statistics_match_a_numpy_gaussian():
     # or between frames at the same pixel.
     from scipy import stats
 
-    pos, vel = _scene()
+    pos, vel = _scene(20)
     cam = CAM.with_effects(noise_sigma=3.0, motion_blur=True)
     noisy = np.stack(list(render_frames(pos, 0, cam, vel))).astype(float)
     clean = np.stack(list(render_frames(pos, 0, cam.with_effects(noise_sigma=0.0),
