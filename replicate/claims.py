@@ -314,18 +314,21 @@ def _c9(df, pv):
                  AGREES if frac >= p["min_fraction"] else DISAGREES, found)
 
 
-def _c10(scene, pv, e_value=None):
+def _c10(scene, pv, e_value=None, restitution=None):
     p = pv["C10"]
     paper = f"e = {p['e']:g} ± {p['tolerance']:g} at {p['speed_m_s']:g} m/s"
+    if restitution is not None:  # computed by the sweep (replicate.sweep.load_restitution)
+        e_value = restitution["e"]
     if e_value is None:
         from sim.restitution import restitution
 
         e_value = restitution(p["speed_m_s"], scene=scene)
     other = "literal" if scene.contact.normal_force == "clipped" else "clipped"
     try:
-        from sim.restitution import restitution
+        from sim.restitution import restitution as _e
 
-        e_other = restitution(p["speed_m_s"], scene=scene.replace(**{"contact.normal_force": other}))
+        e_other = restitution["e_other"] if restitution is not None else _e(
+            p["speed_m_s"], scene=scene.replace(**{"contact.normal_force": other}))
     except Exception:  # noqa: BLE001 - the other reading is a side note only
         e_other = math.nan
     ok = abs(e_value - p["e"]) <= p["tolerance"]
@@ -335,8 +338,13 @@ def _c10(scene, pv, e_value=None):
                  AGREES if ok else DISAGREES, found)
 
 
-def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None) -> list[Claim]:
-    """All ten claims from the per-N table (see :func:`aggregate`) and the run's scene."""
+def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None,
+                 restitution: dict | None = None) -> list[Claim]:
+    """All ten claims from the per-N table (see :func:`aggregate`) and the run's scene.
+
+    ``restitution``: C10's impacts as the sweep computed them
+    (:func:`replicate.sweep.load_restitution`); None computes them here.
+    """
     pv = paper_values or load_paper_values()
     df = table.sort_values("N").reset_index(drop=True) if len(table) else table
     out = []
@@ -349,7 +357,7 @@ def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None) -
         except (KeyError, ValueError, IndexError) as exc:
             out.append(Claim(cid, pv[cid]["claim"], pv[cid]["source"], "", math.nan, math.nan, "",
                              NOT_TESTED, f"check could not run: {type(exc).__name__}: {exc}"))
-    out.append(_c10(scene, pv))
+    out.append(_c10(scene, pv, restitution=restitution))
     return out
 
 

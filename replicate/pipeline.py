@@ -25,6 +25,7 @@ row) and a few arrays (paths, histograms, the final state for the chain).
 """
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -32,8 +33,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-__all__ = ["PipelineOptions", "PointResult", "run_point", "choose_tracer", 
-           "EXTRA_COLUMNS", "ring_count"]
+__all__ = ["PipelineOptions", "PointResult", "run_point", "choose_tracer",
+           "EXTRA_COLUMNS", "ring_count", "camera_grid"]
 
 #: Columns the pipeline adds to :data:`analysis.RESULT_COLUMNS`.
 EXTRA_COLUMNS = [
@@ -67,11 +68,25 @@ class PipelineOptions:
     noise_sigma: float = 2.0
     camera_seed: int = 0
 
-    def camera(self):
+    def camera(self, scene=None):
+        """The synthetic camera filming ``scene`` (default: the paper's, ``sim.Scene()``).
+
+        The frame size and the scale (256 × 256 px, 2.14 px/mm) are the
+        camera's (:class:`vision.Camera`); the dish and sphere radii and the
+        frame interval come from the scene, so they are never typed twice.
+        """
         import vision
 
+        if scene is None:
+            from sim import Scene
+
+            scene = Scene()
+        interval = scene.run.sample_interval
         return vision.Camera(motion_blur=self.motion_blur, noise_sigma=self.noise_sigma,
-                             seed=self.camera_seed)
+                             seed=self.camera_seed, frame_interval_s=interval,
+                             exposure_s=min(vision.Camera.exposure_s, interval),
+                             dish_radius_mm=scene.geometry.dish_radius * 1e3,
+                             sphere_radius_mm=scene.geometry.sphere_radius * 1e3)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), sort_keys=True)
@@ -196,10 +211,16 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
     tracer = choose_tracer(pos[0])
     say("render+track")
     t1 = time.perf_counter()
-    camera = options.camera()
+    camera = options.camera(scene)
     frames = vision.render_frames(pos, tracer=tracer, camera=camera,
                                   vel_m_s=vel if camera.motion_blur else None)
-    track = vision.track_frames(frames, detector=options.detector,
+    # calibrated from the first frame's dark ring, as in the experiment, with the scene's radii
+    frames = iter(frames)
+    first = next(frames)
+    calibration = vision.calibrate(first, dish_radius_mm=camera.dish_radius_mm,
+                                   sphere_radius_mm=camera.sphere_radius_mm)
+    track = vision.track_frames(itertools.chain([first], frames), detector=options.detector,
+                                calibration=calibration,
                                 frame_interval_s=scene.run.sample_interval, total=t.size)
     t_track = time.perf_counter() - t1
 
@@ -213,9 +234,10 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
                                  dish_radius=scene.geometry.dish_radius,
                                  drive_frequency=scene.drive.frequency)
     r_all = np.hypot(pos[..., 0], pos[..., 1]).ravel()
-    h_sim = analysis.position_histogram(pos)
+    grid = camera_grid(camera)
+    h_sim = analysis.position_histogram(pos, **grid)
     txy = np.column_stack([track["x_mm"].to_numpy(float), track["y_mm"].to_numpy(float)]) * 1e-3
-    h_cam = analysis.position_histogram(txy)
+    h_cam = analysis.position_histogram(txy, **grid)
     prof = analysis.radial_profile(h_sim)
     centre = prof.density[prof.r_m < 2e-3]
     peak = np.nanmax(prof.density)
@@ -247,3 +269,13 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
         "t_end": np.array([t_end]),
     }
     return PointResult(rec, arrays)
+
+
+def camera_grid(camera) -> dict:
+    """The histogram grid of a camera: ``shape`` (rows, cols), ``px_per_mm``, ``centre_px``.
+
+    Keyword arguments of :func:`analysis.position_histogram`; also what the
+    report needs to draw the histograms the pipeline stored.
+    """
+    return {"shape": (camera.height, camera.width), "px_per_mm": camera.px_per_mm,
+            "centre_px": (camera.cx, camera.cy)}

@@ -24,11 +24,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from replicate.pipeline import PipelineOptions, camera_grid
+
 __all__ = ["write_report", "build_figures"]
 
-_PX_PER_MM = 2.14
-_SHAPE = (256, 256)
-_CENTRE = ((_SHAPE[1] - 1) / 2.0, (_SHAPE[0] - 1) / 2.0)
+# the pipeline's camera grid (vision.Camera: 256 × 256 px, 2.14 px/mm), not typed again
+_GRID = camera_grid(PipelineOptions().camera())
+_PX_PER_MM, _SHAPE, _CENTRE = _GRID["px_per_mm"], _GRID["shape"], _GRID["centre_px"]
 _PAPER_WINDOWS = {1: 6.0, 10: 20.0, 45: 14.0, 63: 8.0}
 
 
@@ -163,7 +165,7 @@ def write_report(out, spec, outcome=None, *, paper_values=None) -> Path:
     matplotlib.use("Agg", force=False)
 
     from replicate.claims import aggregate, check_claims, claims_table
-    from replicate.sweep import COST_COLUMNS, load_results, write_atomic
+    from replicate.sweep import COST_COLUMNS, load_restitution, load_results, write_atomic
 
     out = Path(out)
     rep = out / "report"
@@ -172,7 +174,8 @@ def write_report(out, spec, outcome=None, *, paper_values=None) -> Path:
     by_seed, data = load_results(out, spec)
     table = aggregate(by_seed)
     base = spec.base()
-    claims = check_claims(table, base, paper_values)
+    claims = check_claims(table, base, paper_values,
+                          restitution=load_restitution(out, spec))
     ctab = claims_table(claims)
 
     cost_cols = ["N", "seed", "n_steps", "wall_sim_s", "us_per_step", "frames_tracked",
@@ -209,7 +212,8 @@ def write_report(out, spec, outcome=None, *, paper_values=None) -> Path:
              f"{r.sample_interval * 1e3:g} ms; integrator {r.integrator}, dt = {r.dt:g} s; "
              f"normal force <code>{base.contact.normal_force}</code>, shear "
              f"<code>{base.contact.shear_treatment}</code></li>",
-             f"<li>camera: 256×256 px, 2.14 px/mm, motion blur {spec.options.motion_blur}, "
+             f"<li>camera: {_SHAPE[1]}×{_SHAPE[0]} px, {_PX_PER_MM:g} px/mm, "
+             f"motion blur {spec.options.motion_blur}, "
              f"noise σ = {spec.options.noise_sigma:g} grey levels; detector "
              f"<code>{spec.options.detector}</code>. Tracer: the sphere farthest from the dish "
              "centre in the first recorded sample (the paper's tracer starts at the cluster's "

@@ -77,7 +77,7 @@ def test_scene_files_match_the_embedded_presets():
 def test_end_to_end_every_artefact(tiny_run):
     out, rc = tiny_run
     assert rc == 0
-    files = sorted((out / "results").glob("*.npz"))
+    files = sorted((out / "results").glob("N*.npz"))
     assert len(files) == 2
     rep = out / "report"
     html = (rep / "index.html").read_text()
@@ -126,10 +126,10 @@ def test_end_to_end_every_artefact(tiny_run):
 def test_rerun_reuses_and_changed_parameter_is_a_new_result(tiny_run, tmp_path):
     out, _ = tiny_run
     spec = tiny_spec()
-    before = {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.npz")}
+    before = {p: p.stat().st_mtime_ns for p in (out / "results").glob("N*.npz")}
     outcome = run_sweep(spec, out, jobs=1, progress=False, log=lambda m: None)
     assert len(outcome.reused) == 2 and not outcome.computed
-    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.npz")} == before
+    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("N*.npz")} == before
     changed = tiny_spec(**{"run.record": 1.2})
     keys_a = {p.key for t in plan(spec) for p in t}
     keys_b = {p.key for t in plan(changed) for p in t}
@@ -146,8 +146,9 @@ def test_corrupted_or_half_written_results_are_recomputed(tiny_run, tmp_path):
     src, _ = tiny_run
     out = tmp_path / "run"
     shutil.copytree(src / "results", out / "results")
+    shutil.copy2(src / ".sweep-key", out / ".sweep-key")   # the same folder key
     spec = tiny_spec()
-    files = sorted((out / "results").glob("*.npz"))
+    files = sorted((out / "results").glob("N*.npz"))
     half = files[0].read_bytes()
     files[0].write_bytes(half[: len(half) // 2])                 # half-written
     data = bytearray(files[1].read_bytes())
@@ -181,13 +182,13 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path):
     try:
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline:
-            if list((killed / "results").glob("*.npz")) or proc.poll() is not None:
+            if list((killed / "results").glob("N*.npz")) or proc.poll() is not None:
                 break
             time.sleep(0.01)
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
-    done = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (killed / "results").glob("*.npz")}
+    done = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (killed / "results").glob("N*.npz")}
     assert 1 <= len(done) < 3, "the kill must land mid-way"
 
     spec = SweepSpec(Scene().replace(**{"run.relax": 2.0, "run.record": 3.0,
@@ -218,7 +219,8 @@ def test_a_failing_point_is_recorded_and_the_others_go_on(tmp_path, monkeypatch,
     monkeypatch.setattr(pipeline, "run_point", flaky)
     rc = main(["run", "--n", "2,3", "--jobs", "1", "--out", str(tmp_path), "--no-report"] + TINY)
     assert rc == 1
-    assert "N003" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "N003" in captured.out and "FAILED: N003" in captured.err
     assert len(list((tmp_path / "results").glob("N002-*.npz"))) == 1
     err = list((tmp_path / "results").glob("N003-*.error.json"))
     assert len(err) == 1 and "boom at N = 3" in err[0].read_text()

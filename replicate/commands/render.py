@@ -51,6 +51,11 @@ def _slice(text, n):
 def run(args) -> int:
     from pathlib import Path
 
+    from replicate.outputs import check_output_file, check_video_output
+
+    check_video_output(args.out, "--out")
+    check_output_file(args.truth, "--truth")
+
     import h5py
     import numpy as np
     import pandas as pd

@@ -12,8 +12,15 @@ figures as PNG and PDF, tables as CSV and Parquet). A rerun of the same
 command reuses what is finished and computes only what is missing; a changed
 parameter is a new result, never a stale one. Exits 1 naming the N that
 failed (the others are done and reported).
+
+The whole request (every N's scene, the output folder) is checked before
+anything is written; one sweep at a time may run in a folder (``sweep.lock``
+says who holds it). ``--protocol chain`` waits 2 min before each recording by
+default, as the experiment does ("We wait 2 min between each run", Sec. II A).
 """
 from __future__ import annotations
+
+import re
 
 #: The quick default: N over all phases, shorter times than the paper's.
 QUICK = {"ns": (1, 2, 3, 4, 5, 7, 10, 15, 20, 25, 30, 35, 40, 45, 50, 55, 57, 60, 63, 66, 70,
@@ -24,25 +31,36 @@ FULL = {"ns": tuple(range(1, 79)), "relax": 20.0, "record": 100.0, "integrator":
         "dt": 5.0e-5}
 
 
-def parse_ns(text: str) -> tuple:
-    """'1,10,45' or '1-78' or '1-5,10,20-22' → sorted tuple of distinct N."""
+#: The chain protocol's relax time when --relax is not given: the experiment
+#: waits 2 min after adding a sphere before it records (Sec. II A).
+CHAIN_RELAX = 120.0
+#: At most this many points (N × seeds) in one sweep.
+MAX_POINTS = 100_000
+_NUMBER = re.compile(r"[0-9]+")
+
+
+def parse_ns(text: str, n_max: int = 10_000) -> tuple:
+    """'1,10,45' or '1-78' or '1-5,10,20-22' → sorted tuple of distinct N in 1 … ``n_max``.
+
+    Ranges are checked against ``n_max`` before they are expanded, so no
+    input can make this slow or large.
+    """
+    text = str(text)
     out: set[int] = set()
-    for part in str(text).split(","):
+    for part in text.split(","):
         part = part.strip()
         if not part:
             continue
-        try:
-            if "-" in part:
-                a, b = part.split("-", 1)
-                lo, hi = int(a), int(b)
-                if hi < lo:
-                    raise ValueError
-                out.update(range(lo, hi + 1))
-            else:
-                out.add(int(part))
-        except ValueError:
-            raise ValueError(f"--n {text!r}: {part!r} is not an integer or a range like 1-78") from None
-    if not out or min(out) < 1:
+        bounds = [b.strip() for b in part.split("-", 1)]
+        if not all(_NUMBER.fullmatch(b) for b in bounds):
+            raise ValueError(f"--n {text!r}: {part!r} is not an integer or a range like 1-78")
+        lo, hi = int(bounds[0]), int(bounds[-1])
+        if hi < lo:
+            raise ValueError(f"--n {text!r}: the range {part!r} runs backwards")
+        if lo < 1 or hi > n_max:
+            raise ValueError(f"--n {text!r}: {part!r} is outside the allowed 1 … {n_max}")
+        out.update(range(lo, hi + 1))
+    if not out:
         raise ValueError(f"--n {text!r}: give N >= 1, e.g. 1,10,45 or 1-78")
     return tuple(sorted(out))
 
@@ -81,11 +99,12 @@ def add_parser(subparsers):
 
 
 def build_spec(args):
-    """The SweepSpec an argument namespace asks for."""
+    """The SweepSpec an argument namespace asks for, every point's scene validated."""
     from sim import Scene
+    from sim.packing import max_spheres
 
     from replicate.pipeline import PipelineOptions
-    from replicate.sweep import SweepSpec
+    from replicate.sweep import SweepSpec, plan
 
     preset = FULL if args.full else QUICK
     base = Scene.load(args.scene) if args.scene else Scene()
@@ -93,24 +112,47 @@ def build_spec(args):
         raise ValueError(f"--seeds {args.seeds}: must be >= 1")
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs {args.jobs}: must be >= 1")
-    ns = parse_ns(args.n) if args.n else tuple(preset["ns"])
+    n_max = max_spheres(base.geometry.dish_radius, base.geometry.sphere_radius)
+    ns = parse_ns(args.n, n_max) if args.n is not None else tuple(preset["ns"])
+    if len(ns) * args.seeds > MAX_POINTS:
+        raise ValueError(f"--n/--seeds: {len(ns)} N × {args.seeds} seeds = "
+                         f"{len(ns) * args.seeds} points; at most {MAX_POINTS} in one sweep")
+    if args.relax is not None:
+        relax = args.relax
+    else:
+        relax = CHAIN_RELAX if args.protocol == "chain" else preset["relax"]
     changes = {
-        "run.relax": float(args.relax if args.relax is not None else preset["relax"]),
+        "run.relax": float(relax),
         "run.record": float(args.record if args.record is not None else preset["record"]),
         "run.integrator": args.integrator or preset["integrator"],
         "run.dt": float(args.dt if args.dt is not None else preset["dt"]),
     }
     base = base.replace(**changes)
     s0 = base.run.seed
-    return SweepSpec(base.to_toml(), ns, tuple(s0 + k for k in range(args.seeds)),
+    spec = SweepSpec(base.to_toml(), ns, tuple(s0 + k for k in range(args.seeds)),
                      PipelineOptions(detector=args.detector), args.protocol)
+    plan(spec)  # every point's scene, validated now
+    return spec
+
+
+def _check_scheduler(address):
+    if address is None or address == "local":
+        return
+    scheme = str(address).split("://", 1)[0] if "://" in str(address) else ""
+    if scheme not in ("tcp", "tls", "ucx", "ws", "wss", "inproc"):
+        raise ValueError(f"--scheduler {address!r}: give an address like tcp://host:8786 or "
+                         "tls://host:8786, or no address for a local TLS cluster")
 
 
 def run(args) -> int:
+    import sys
     from pathlib import Path
 
-    from replicate.sweep import run_sweep
+    from replicate.outputs import check_output_dir
+    from replicate.sweep import SweepLock, run_sweep
 
+    check_output_dir(args.out, "--out")
+    _check_scheduler(args.scheduler)
     spec = build_spec(args)
     out = Path(args.out)
     base = spec.base()
@@ -118,18 +160,21 @@ def run(args) -> int:
           f"relax {base.run.relax:g} s, record {base.run.record:g} s, {base.run.integrator} "
           f"dt {base.run.dt:g} s; protocol {spec.protocol}; detector {spec.options.detector}; "
           f"out {out}")
-    outcome = run_sweep(spec, out, jobs=args.jobs, scheduler=args.scheduler,
-                        progress=not args.no_progress)
-    print(f"{len(outcome.computed)} computed, {len(outcome.reused)} reused, "
-          f"{len(outcome.corrupt)} corrupted and recomputed, {len(outcome.failed)} failed "
-          f"in {outcome.wall_s:.1f} s")
-    if not args.no_report:
-        from replicate.report import write_report
+    out.mkdir(parents=True, exist_ok=True)
+    with SweepLock(out):  # the sweep and its report
+        outcome = run_sweep(spec, out, jobs=args.jobs, scheduler=args.scheduler,
+                            progress=not args.no_progress, hold_lock=False)
+        print(f"{len(outcome.computed)} computed, {len(outcome.reused)} reused, "
+              f"{len(outcome.corrupt)} corrupted and recomputed, {len(outcome.failed)} failed "
+              f"in {outcome.wall_s:.1f} s; C10 impacts {outcome.restitution or 'not run'}")
+        if not args.no_report:
+            from replicate.report import write_report
 
-        index = write_report(out, spec, outcome)
-        print(f"report: {index}")
+            index = write_report(out, spec, outcome)
+            print(f"report: {index}")
     if outcome.failed:
         print("FAILED: " + "; ".join(f"{name}: {info['error']}"
-                                     for name, info in sorted(outcome.failed.items())))
+                                     for name, info in sorted(outcome.failed.items())),
+              file=sys.stderr)
         return 1
     return 0

@@ -46,6 +46,11 @@ def scene_from_args(args, initial=None):
 def run(args) -> int:
     from pathlib import Path
 
+    from replicate.outputs import check_output_file
+
+    for path, flag in ((args.out, "--out"), (args.xyz, "--xyz"), (args.save_scene, "--save-scene")):
+        check_output_file(path, flag)
+
     from sim import InstabilityError, simulate
     from sim.restitution import restitution
     from sim.simulate import load_state

@@ -35,6 +35,11 @@ def run(args) -> int:
     import json
     import warnings
 
+    from replicate.outputs import check_output_file
+
+    for path in (args.out, f"{args.out}.calibration.json"):
+        check_output_file(path, "--out")
+
     import vision
     from vision.io import TruncatedVideoWarning
 

@@ -1,0 +1,115 @@
+"""Output paths checked before any compute.
+
+Every command calls :func:`check_output_file` or :func:`check_output_dir`
+for each path it will write, first thing in its ``run``: a folder given for
+a file, a file given for a folder, a parent that is a file, or a place this
+user cannot write is refused at once, naming the option and the path,
+instead of a traceback after the compute (and no ``.partial`` is left).
+
+Writability is probed, not guessed from mode bits (which say nothing for
+root, a read-only mount or an ACL): a temporary file is created and removed
+in the nearest folder that exists. Nothing else is created.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["OutputPathError", "check_output_file", "check_output_dir", "check_video_output"]
+
+class OutputPathError(ValueError):
+    """An output path that cannot be written."""
+
+
+def _nearest_existing(p: Path, flag: str, shown: str) -> Path:
+    """The nearest existing ancestor of ``p``; it must be a folder."""
+    q = p.parent
+    while not q.exists():
+        if q == q.parent:
+            break
+        q = q.parent
+    if not q.is_dir():
+        raise OutputPathError(f"{flag} {shown}: {q} is a file, not a folder")
+    return q
+
+
+def _probe_dir(d: Path, flag: str, shown: str) -> None:
+    try:
+        fd, name = tempfile.mkstemp(prefix=".replicate-probe-", dir=d)
+    except OSError as exc:
+        raise OutputPathError(f"{flag} {shown}: cannot write in {d} "
+                              f"({exc.strerror or type(exc).__name__})") from None
+    os.close(fd)
+    try:
+        os.unlink(name)
+    except OSError:
+        pass
+
+
+def check_output_file(path, flag: str = "--out") -> Path | None:
+    """Refuse an output file that cannot be written; None passes (an option not given).
+
+    Parameters
+    ----------
+    path : str or Path or None
+        The file the command will write (it may exist: it will be replaced).
+    flag : str
+        The option's name, for the message.
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is a folder, a parent is a file, or this user cannot write there.
+    """
+    if path is None:
+        return None
+    shown = repr(str(path))
+    p = Path(path).expanduser()
+    if str(path) == "" or p.name in ("", ".", ".."):
+        raise OutputPathError(f"{flag} {shown}: give a file name")
+    if p.is_dir():
+        raise OutputPathError(f"{flag} {shown}: is a folder; give a file name")
+    if p.exists():
+        try:
+            with open(p, "ab"):
+                pass
+        except OSError as exc:
+            raise OutputPathError(f"{flag} {shown}: cannot write it "
+                                  f"({exc.strerror or type(exc).__name__})") from None
+        parent = p.parent
+    else:
+        parent = _nearest_existing(p, flag, shown)
+    _probe_dir(parent, flag, shown)  # the file is replaced through a temporary beside it
+    return p
+
+
+def check_output_dir(path, flag: str = "--out") -> Path | None:
+    """Refuse an output folder that cannot be created or written; None passes."""
+    if path is None:
+        return None
+    shown = repr(str(path))
+    if str(path) == "":
+        raise OutputPathError(f"{flag} {shown}: give a folder")
+    p = Path(path).expanduser()
+    if p.exists():
+        if not p.is_dir():
+            raise OutputPathError(f"{flag} {shown}: is a file; give a folder")
+        _probe_dir(p, flag, shown)
+    else:
+        _probe_dir(_nearest_existing(p, flag, shown), flag, shown)
+    return p
+
+
+def check_video_output(path, flag: str = "--out") -> Path | None:
+    """A video file (``vision.io.VIDEO_SUFFIXES``) or, for any other path, a folder of PNGs.
+
+    The same rule as :func:`vision.write_video`.
+    """
+    from vision.io import VIDEO_SUFFIXES
+
+    if path is None:
+        return None
+    if Path(path).suffix.lower() in VIDEO_SUFFIXES:
+        return check_output_file(path, flag)
+    return check_output_dir(path, flag)
