@@ -257,3 +257,61 @@ def test_chain_protocol_carries_the_state(tmp_path):
     # the independent N = 3 starts from a fresh packing: a different key, a different run
     indep = {p.key for t in plan(tiny_spec(ns=(2, 3))) for p in t}
     assert tasks[0][1].key not in indep and tasks[0][0].key not in indep
+
+
+def test_c10_impacts_are_a_sweep_item_the_report_reads(tiny_run, monkeypatch):
+    from replicate.claims import check_claims
+    from replicate.sweep import load_restitution
+    from sim.restitution import restitution
+
+    out, _ = tiny_run
+    spec = tiny_spec()
+    got = load_restitution(out, spec)
+    base = spec.base()
+    assert got["speed_m_s"] == 0.1 and got["normal_force"] == base.contact.normal_force
+    assert got["e"] == restitution(0.1, scene=base)
+    other = base.replace(**{"contact.normal_force": got["other_normal_force"]})
+    assert got["e_other"] == restitution(0.1, scene=other)
+    item = next((out / "results").glob("restitution-*.npz"))
+    mtime = item.stat().st_mtime_ns
+    assert run_sweep(spec, out, jobs=1, progress=False, log=lambda m: None).restitution == "reused"
+    assert item.stat().st_mtime_ns == mtime
+    # the claim takes the sweep's numbers and runs no impact of its own
+    import sim.restitution
+
+    monkeypatch.setattr(sim.restitution, "restitution", lambda *a, **k: 1 / 0)
+    empty = pd.DataFrame()
+    c10 = check_claims(empty, base, restitution={"e": 0.675, "e_other": 0.5})[-1]
+    assert c10.id == "C10" and c10.verdict == "agrees" and c10.measured == 0.675
+    assert check_claims(empty, base, restitution={"e": 0.60, "e_other": 0.5})[-1].verdict \
+        == "does not agree"
+    # a folder without the item (or without its key) has nothing to give
+    assert load_restitution(out / "nowhere", spec) is None
+
+
+def test_chain_waits_two_minutes_before_recording_by_default():
+    from replicate.cli import build_parser
+    from replicate.commands.run import build_spec
+
+    def relax(*argv):
+        return build_spec(build_parser().parse_args(["run", "--n", "2,3", *argv])).base().run.relax
+
+    # the paper, Sec. II A: "We wait 2 min between each run"
+    assert relax("--protocol", "chain") == 120.0
+    assert relax("--protocol", "chain", "--relax", "5") == 5.0
+    assert relax() == QUICK["relax"] and relax("--full") == FULL["relax"]
+
+
+def test_the_camera_takes_the_scene_and_the_histograms_its_grid():
+    import analysis
+    from replicate.pipeline import camera_grid
+
+    wide = Scene().replace(**{"geometry.dish_radius": 0.06, "run.sample_interval": 0.04,
+                              "run.record": 0.4})
+    cam = PipelineOptions().camera(wide)
+    assert (cam.dish_radius_mm, cam.sphere_radius_mm, cam.frame_interval_s) == (60.0, 5.0, 0.04)
+    # the paper's frame: 256 x 256 px, the 100 mm dish on 214 px; +10 mm in x is 21.4 px right
+    grid = camera_grid(PipelineOptions().camera())
+    h = analysis.position_histogram(np.array([[0.010, 0.0, 0.0]]), **grid)
+    row, col = np.argwhere(h.counts)[0]
+    assert h.counts.shape == (256, 256) and (row, col) == (128, 149)   # 127.5 + 21.4 → 149
