@@ -156,12 +156,12 @@ def run(args) -> int:
     spec = build_spec(args)
     out = Path(args.out)
     base = spec.base()
-    print(f"replicate run: N = {','.join(map(str, spec.ns))}; seeds {list(spec.seeds)}; "
-          f"relax {base.run.relax:g} s, record {base.run.record:g} s, {base.run.integrator} "
-          f"dt {base.run.dt:g} s; protocol {spec.protocol}; detector {spec.options.detector}; "
-          f"out {out}")
     out.mkdir(parents=True, exist_ok=True)
     with SweepLock(out):  # the sweep and its report
+        print(f"replicate run: N = {','.join(map(str, spec.ns))}; seeds {list(spec.seeds)}; "
+              f"relax {base.run.relax:g} s, record {base.run.record:g} s, {base.run.integrator} "
+              f"dt {base.run.dt:g} s; protocol {spec.protocol}; detector {spec.options.detector}; "
+              f"out {out}")
         outcome = run_sweep(spec, out, jobs=args.jobs, scheduler=args.scheduler,
                             progress=not args.no_progress, hold_lock=False)
         print(f"{len(outcome.computed)} computed, {len(outcome.reused)} reused, "
