@@ -82,13 +82,18 @@ def run_in_pool(todo, run, finish, failed, n_workers, make_bars, side_job=None) 
     manager = ctx.Manager()
     try:
         status_map = manager.dict()
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+        try:
             pending = {pool.submit(run, task, status_map, resume): task for task, resume in todo}
             worker_bars = make_bars(n_workers)
             if side_job is not None:
                 side_job()
             _poll(pending, finish, failed,
                   lambda: _show(worker_bars, [v for _, v in sorted(status_map.items())]))
+        except BaseException:  # Ctrl-C, an error: do not wait for the queued tasks
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     finally:
         manager.shutdown()
 
