@@ -315,3 +315,26 @@ def test_the_camera_takes_the_scene_and_the_histograms_its_grid():
     h = analysis.position_histogram(np.array([[0.010, 0.0, 0.0]]), **grid)
     row, col = np.argwhere(h.counts)[0]
     assert h.counts.shape == (256, 256) and (row, col) == (128, 149)   # 127.5 + 21.4 → 149
+
+
+def test_a_forged_result_with_a_recomputed_checksum_is_recomputed(tiny_run, tmp_path):
+    # the case: edit a result and recompute its SHA-256; without the folder's key
+    # the keyed checksum cannot follow, so the sweep refuses the file and recomputes it
+    import shutil
+
+    from replicate.sweep import encode_point
+
+    src, _ = tiny_run
+    out = tmp_path / "run"
+    shutil.copytree(src / "results", out / "results")
+    shutil.copy2(src / ".sweep-key", out / ".sweep-key")
+    spec = tiny_spec()
+    point = next(p for t in plan(spec) for p in t if p.n == 2)
+    meta, arrays = decode_point(point.path(out).read_bytes())
+    meta["record"]["fcc"] = 1.5
+    point.path(out).write_bytes(encode_point(point, meta["record"], arrays, spec.options))
+    logs = []
+    outcome = run_sweep(spec, out, jobs=1, progress=False, log=logs.append)
+    assert outcome.corrupt == [point.name] and outcome.computed == [point.name]
+    assert any("not signed" in m for m in logs)
+    same_results(src, out, spec)
