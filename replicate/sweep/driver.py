@@ -108,7 +108,10 @@ def run_sweep(spec: SweepSpec, out, *, jobs: int | None = None, scheduler=None,
     if jobs is not None and (not isinstance(jobs, int) or jobs < 1):
         raise ValueError(f"jobs = {jobs!r}: must be an integer >= 1")
     tasks = plan(spec)  # validates every scene before anything is written
-    c10 = restitution_item(spec)
+    try:
+        c10 = restitution_item(spec)
+    except Exception as exc:  # noqa: BLE001 - e.g. no paper values: C10 is a claim, not the sweep
+        c10 = f"{type(exc).__name__}: {exc}"
     out = Path(out)
     (out / "results").mkdir(parents=True, exist_ok=True)
     with SweepLock(out, log=log) if hold_lock else contextlib.nullcontext():
@@ -132,6 +135,10 @@ def run_sweep(spec: SweepSpec, out, *, jobs: int | None = None, scheduler=None,
             log(f"reusing {len(reused)} finished point(s) of {n_total}; computing {n_todo}")
 
         def side_job():  # C10's impacts: cheap, run while the workers start
+            if isinstance(c10, str):
+                outcome.restitution = c10
+                log(f"C10 impacts not run: {c10}")
+                return
             try:
                 outcome.restitution = ensure_restitution(c10, out, secret, log)
             except Exception as exc:  # noqa: BLE001 - C10 is a claim, not the sweep
