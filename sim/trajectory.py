@@ -17,9 +17,26 @@ File layout (all float64, SI units in each dataset's ``units`` attribute)::
     /sphere  (N,)              sphere index 0..N-1 (dimension scale)
     /component (3,)            "x", "y", "z" (dimension scale)
 
+    /checksum     (K, 5) uint32  CRC-32 of each written block of t, pos, vel,
+                                 omega, phase (columns in that order)
+    /checksum_end (K,)   int64   the sample index where each block ends
+
 File attributes: ``frame``, ``scene_toml``, ``version``, ``status``
 (``"complete"`` or ``"incomplete: <reason>"``), ``created_utc``,
 ``n_spheres``, ``format``.
+
+Integrity: HDF5 checksums its metadata but not the data, so a flipped byte
+inside ``pos`` reads back silently. The writer stores, for every block it
+writes (a chunk, or what :meth:`TrajectoryWriter.flush` writes), the CRC-32
+of the little-endian float64 bytes of each dataset's rows of that block;
+:func:`load_trajectory` recomputes them and refuses a file whose data do not
+match, naming the dataset and the samples. CRC-32 catches accident (every
+burst error up to 32 bits, any other with probability 1 − 2⁻³²), not intent.
+The check costs one pass over the data at memory speed (about 1 GB/s; a
+100 s run of 78 spheres is 28 MB). Fast path for a file still being
+written: only the blocks whose checksum row is on disk are read, so the
+samples of a block the writer had not finished are left out rather than
+trusted. Files of format 1 (no checksums) still load, unverified.
 
 Crash safety: the writer uses HDF5's single-writer/multiple-reader (SWMR)
 mode, whose ordered metadata writes keep the file consistent at every
@@ -35,6 +52,7 @@ import datetime
 import math
 import numbers
 import os
+import zlib
 from pathlib import Path
 
 import h5py
@@ -49,7 +67,9 @@ __all__ = [
 ]
 
 FRAME = "dish frame, co-moving, relative to dish centre, z up"
-FORMAT = "swirling-clusters trajectory 1"
+FORMAT = "swirling-clusters trajectory 2"
+#: formats this reader understands (1: without checksums)
+_FORMATS = ("swirling-clusters trajectory 1", FORMAT)
 
 # name -> (units, per-sphere?, meaning)
 _DATASETS = {
@@ -61,6 +81,18 @@ _DATASETS = {
                             "A (cos phase, sin phase) in the lab"),
 }
 _STATUS_RUNNING = "incomplete: writer did not close the file (process killed?)"
+# HDF5's words for a file whose writer never cleared its "open for writing"
+# flag (a killed SWMR writer, or one still running): the only case in which
+# a read may fall back to SWMR mode.
+_OPEN_FOR_WRITE = "file is already open for write"
+
+
+def _block_checksums(arrays: dict, start: int, end: int) -> np.ndarray:
+    """CRC-32 of rows start:end of each dataset (order of ``_DATASETS``), uint32 (5,)."""
+    return np.array([
+        zlib.crc32(np.ascontiguousarray(arrays[name][start:end], dtype="<f8").data)
+        for name in _DATASETS
+    ], dtype=np.uint32)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -257,6 +289,13 @@ class TrajectoryWriter:
             ds.attrs["frame"] = FRAME
             if per_sphere:
                 ds.attrs["columns"] = "x, y, z"
+        f.create_dataset("checksum", shape=(0, len(_DATASETS)), maxshape=(None, len(_DATASETS)),
+                         dtype="u4", chunks=(64, len(_DATASETS)))
+        f["checksum"].attrs["description"] = (
+            "CRC-32 (zlib) of the little-endian float64 bytes of each written block of "
+            + ", ".join(_DATASETS) + " (columns in that order)")
+        f.create_dataset("checksum_end", shape=(0,), maxshape=(None,), dtype="i8", chunks=(64,))
+        f["checksum_end"].attrs["description"] = "sample index (exclusive) where each block ends"
         f["t"].make_scale("t")
         for name, (_, per_sphere, _) in _DATASETS.items():
             if name != "t":
@@ -326,6 +365,13 @@ class TrajectoryWriter:
             ds = self._file[name]
             ds.resize(end, axis=0)
             ds[self._written:end] = buf[:self._buffered]
+        # the block's checksum goes last: a block without one is not trusted
+        crc = _block_checksums(self._buf, 0, self._buffered)
+        k = self._file["checksum"].shape[0]
+        self._file["checksum"].resize(k + 1, axis=0)
+        self._file["checksum"][k] = crc
+        self._file["checksum_end"].resize(k + 1, axis=0)
+        self._file["checksum_end"][k] = end
         self._file.flush()
         self._written = end
         self._buffered = 0
@@ -401,7 +447,10 @@ def load_trajectory(path) -> Trajectory:
     FileNotFoundError
         If there is no such file.
     ValueError
-        If it is not HDF5, or lacks a dataset or attribute (named).
+        If it is not HDF5, is truncated or damaged, its data do not match
+        their checksums, or it lacks a dataset or attribute (named). Only a
+        file left "open for writing" (a killed or running writer) is read
+        in SWMR mode; every other failure is reported at once.
     """
     path = Path(os.fspath(path))
     if not path.is_file():
@@ -410,31 +459,92 @@ def load_trajectory(path) -> Trajectory:
         raise ValueError(f"not an HDF5 file: {path}")
     try:
         f = h5py.File(path, "r")
-    except OSError:
-        # A file whose SWMR writer was killed keeps its "open for writing"
-        # flag; an SWMR reader may open it all the same.
-        f = h5py.File(path, "r", swmr=True)
-    with f:
-        missing = [name for name in _DATASETS if name not in f]
-        if missing:
-            raise ValueError(f"{path} is not a trajectory file: missing "
-                             f"dataset(s) {', '.join(missing)}")
-        attrs = {}
-        for name in ("scene_toml", "version", "status"):
-            if name not in f.attrs:
-                raise ValueError(f"{path} is not a trajectory file: missing "
-                                 f"attribute {name!r}")
-            attrs[name] = _as_str(f.attrs[name])
-        arrays = {name: f[name][()] for name in _DATASETS}
-        created = _as_str(f.attrs.get("created_utc", ""))
+    except OSError as err:
+        if _OPEN_FOR_WRITE not in str(err):
+            # truncated, damaged, unreadable: say so at once (an SWMR retry
+            # would keep re-reading a damaged file until killed)
+            raise ValueError(f"cannot read trajectory {path}: {_hdf5_reason(err)}") from None
+        # A file whose SWMR writer was killed (or is still running) keeps its
+        # "open for writing" flag; an SWMR reader may open it all the same.
+        # HDF5 has already checked its size against the superblock.
+        try:
+            f = h5py.File(path, "r", swmr=True)
+        except OSError as err2:
+            raise ValueError(f"cannot read trajectory {path} (left open by its writer): "
+                             f"{_hdf5_reason(err2)}") from None
+    try:
+        with f:
+            arrays, attrs, created, checks = _read_file(f, path)
+    except OSError as err:
+        raise ValueError(f"cannot read trajectory {path}: {_hdf5_reason(err)}") from None
     # The datasets are resized one after the other, so a kill between two
     # resizes may leave one longer; the common length is what is complete.
     T = min(a.shape[0] for a in arrays.values())
+    if checks is not None:
+        crc, ends = checks
+        # fast path for a file still being written: samples past the last
+        # block with a checksum on disk are not trusted, so not returned
+        k = int(np.searchsorted(ends, T, side="right"))
+        crc, ends = crc[:k], ends[:k]
+        T = int(ends[-1]) if k else 0
+        start = 0
+        for b in range(k):
+            end = int(ends[b])
+            if not start < end <= T:
+                raise ValueError(f"{path}: damaged checksum table (block {b} ends at {end} "
+                                 f"after {start})")
+            got = _block_checksums(arrays, start, end)
+            bad = [name for name, c, g in zip(_DATASETS, crc[b], got) if int(c) != int(g)]
+            if bad:
+                raise ValueError(
+                    f"{path}: the data do not match their checksum (dataset(s) "
+                    f"{', '.join(bad)}, samples {start}..{end - 1}): the file is damaged")
+            start = end
     try:
         return Trajectory(**{k: a[:T] for k, a in arrays.items()},
                           created_utc=created, **attrs)
     except ValueError as err:
         raise ValueError(f"{path}: inconsistent trajectory: {err}") from None
+
+
+def _read_file(f, path):
+    """The arrays, attributes and checksum table (None for format 1) of an open file."""
+    missing = [name for name in _DATASETS if name not in f]
+    if missing:
+        raise ValueError(f"{path} is not a trajectory file: missing "
+                         f"dataset(s) {', '.join(missing)}")
+    attrs = {}
+    for name in ("scene_toml", "version", "status"):
+        if name not in f.attrs:
+            raise ValueError(f"{path} is not a trajectory file: missing "
+                             f"attribute {name!r}")
+        attrs[name] = _as_str(f.attrs[name])
+    fmt = _as_str(f.attrs.get("format", _FORMATS[0]))
+    if fmt not in _FORMATS:
+        raise ValueError(f"{path}: unknown trajectory format {fmt!r}: this reader knows "
+                         f"{', '.join(map(repr, _FORMATS))}")
+    checks = None
+    if fmt != _FORMATS[0]:
+        if "checksum" not in f or "checksum_end" not in f:
+            raise ValueError(f"{path}: format {fmt!r} but the checksum datasets are missing")
+        crc, ends = f["checksum"][()], f["checksum_end"][()]
+        k = min(len(crc), len(ends))
+        if crc.ndim != 2 or crc.shape[1] != len(_DATASETS) or ends.ndim != 1:
+            raise ValueError(f"{path}: damaged checksum table (shape {crc.shape})")
+        checks = (crc[:k], ends[:k])
+    arrays = {name: f[name][()] for name in _DATASETS}
+    created = _as_str(f.attrs.get("created_utc", ""))
+    return arrays, attrs, created, checks
+
+
+def _hdf5_reason(err: OSError) -> str:
+    """HDF5's reason, without its 'Unable to synchronously open file' preamble."""
+    text = str(err)
+    if "(" in text and text.endswith(")"):
+        text = text[text.index("(") + 1:-1]
+    if text.startswith("truncated file"):
+        text = "the file is truncated (" + text + "); it was cut short, e.g. by a full disk or an interrupted copy"
+    return text
 
 
 def write_extxyz(traj: Trajectory, path, *, every: int = 1,

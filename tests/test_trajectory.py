@@ -252,3 +252,127 @@ def test_extxyz_bad_input(tmp_path):
     with pytest.raises(ValueError, match="tracer"):
         write_extxyz(traj, tmp_path / "a.xyz", tracer=2)
     assert not os.path.exists(tmp_path / "a.xyz")
+
+
+def _killed_partial(tmp_path, n_samples=8, chunk=3):
+    """A ``.partial`` left by a SIGKILLed writer (still flagged open for writing)."""
+    path = tmp_path / "run.h5"
+    code = textwrap.dedent(f"""
+        import os, signal, numpy as np
+        from sim.trajectory import TrajectoryWriter
+        w = TrajectoryWriter({str(path)!r}, 2, scene_toml="x = 1", version="v",
+                             chunk_samples={chunk})
+        for i in range({n_samples}):
+            z = np.full((2, 3), float(i))
+            w.append(0.02 * (i + 1), z, z, z, float(i))
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1],
+                          capture_output=True, timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
+    return Path(str(path) + ".partial")
+
+
+def _load_in_subprocess(path, timeout=60):
+    """load_trajectory in a child, so that a hang fails the test instead of stalling it."""
+    code = textwrap.dedent(f"""
+        from sim.trajectory import load_trajectory
+        try:
+            load_trajectory({str(path)!r})
+        except ValueError as err:
+            print("ValueError:", err)
+        else:
+            print("loaded")
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1],
+                          capture_output=True, timeout=timeout, text=True)
+    return proc.stdout + proc.stderr
+
+
+@pytest.mark.parametrize("source", ["complete", "killed"])
+@pytest.mark.parametrize("cut", [100, 2048, "half", "last byte"])
+def test_truncated_file_fails_at_once_naming_it(tmp_path, source, cut):
+    if source == "complete":
+        whole = tmp_path / "run.h5"
+        write(whole, samples(40, 3), chunk_samples=7)
+    else:
+        whole = _killed_partial(tmp_path, n_samples=40, chunk=7)
+    data = whole.read_bytes()
+    size = {"half": len(data) // 2, "last byte": len(data) - 1}.get(cut, cut)
+    assert size < len(data)
+    cut_path = tmp_path / "cut.h5"
+    cut_path.write_bytes(data[:size])
+    # (before the fix an SWMR retry loop slept here until killed)
+    out = _load_in_subprocess(cut_path)
+    assert "ValueError" in out and "cut.h5" in out and "truncated" in out, out
+
+
+def test_killed_partial_of_a_longer_run_still_loads_fully_flushed_blocks(tmp_path):
+    partial = _killed_partial(tmp_path, n_samples=40, chunk=7)
+    traj = load_trajectory(partial)
+    assert traj.n_samples == 35                     # five flushed blocks of 7
+    np.testing.assert_array_equal(traj.pos[:, 1, 2], np.arange(35.0))
+
+
+def _chunk_offset(path, name, chunk=0):
+    with h5py.File(path, "r") as f:
+        return f[name].id.get_chunk_info(chunk).byte_offset
+
+
+@pytest.mark.parametrize("name", ["t", "pos", "vel", "omega", "phase"])
+def test_a_flipped_byte_in_the_data_is_detected(tmp_path, name):
+    path = tmp_path / "run.h5"
+    s = samples(12, 3)
+    write(path, s, chunk_samples=5)
+    data = bytearray(path.read_bytes())
+    offset = _chunk_offset(path, name, chunk=1) + 9   # inside the second block
+    data[offset] ^= 0x10
+    path.write_bytes(bytes(data))
+    with h5py.File(path, "r") as f:                   # HDF5 itself does not notice
+        assert not np.array_equal(f[name][()], s[name])
+    with pytest.raises(ValueError, match=rf"run.h5.*checksum.*{name}.*samples 5\.\.9"):
+        load_trajectory(path)
+
+
+def test_samples_without_their_checksum_are_left_out(tmp_path):
+    # a writer killed between writing a block and its checksum row
+    path = tmp_path / "run.h5"
+    s = samples(12, 3)
+    write(path, s, chunk_samples=5)
+    with h5py.File(path, "r+") as f:
+        assert list(f["checksum_end"][()]) == [5, 10, 12]
+        f["checksum"].resize(2, axis=0)
+        f["checksum_end"].resize(2, axis=0)
+    traj = load_trajectory(path)
+    assert traj.n_samples == 10
+    np.testing.assert_array_equal(traj.pos, s["pos"][:10])
+
+
+def test_checksums_cover_flushed_partial_blocks(tmp_path):
+    path = tmp_path / "run.h5"
+    s = samples(9, 2)
+    with TrajectoryWriter(path, 2, scene_toml=SCENE, version=VERSION, chunk_samples=4) as w:
+        for i in range(9):
+            w.append(s["t"][i], s["pos"][i], s["vel"][i], s["omega"][i], s["phase"][i])
+            if i in (1, 6):
+                w.flush()
+    with h5py.File(path, "r") as f:
+        assert list(f["checksum_end"][()]) == [2, 6, 7, 9]
+        # independent of the module: zlib over the raw little-endian bytes
+        import zlib
+        assert int(f["checksum"][1, 1]) == zlib.crc32(s["pos"][2:6].astype("<f8").tobytes())
+    assert_same(load_trajectory(path), s)
+
+
+def test_format_1_files_without_checksums_still_load(tmp_path):
+    path = tmp_path / "run.h5"
+    s = samples(6, 2)
+    write(path, s)
+    with h5py.File(path, "r+") as f:
+        del f["checksum"], f["checksum_end"]
+        f.attrs["format"] = "swirling-clusters trajectory 1"
+    assert_same(load_trajectory(path), s)
+    with h5py.File(path, "r+") as f:
+        f.attrs["format"] = "swirling-clusters trajectory 9"
+    with pytest.raises(ValueError, match="unknown trajectory format"):
+        load_trajectory(path)
