@@ -6,12 +6,13 @@ Scene, SceneError         the plain, serialisable description of a run (:mod:`si
 State, Simulation         a state and the integrator that moves it (:mod:`sim.simulate`)
 simulate                  relax, then record a trajectory (HDF5 on disk or in memory)
 InstabilityError          raised when a run goes numerically unstable
+load_state                an initial state from a .csv, .npz or trajectory (:mod:`sim.initial`)
 restitution               the coefficient of restitution of a head-on impact
 Trajectory, load_trajectory, write_extxyz   the trajectory on disk (:mod:`sim.trajectory`)
 """
 
 from sim.scene import Scene, SceneError
-from sim.simulate import InstabilityError, Simulation, State, simulate
+from sim.simulate import InstabilityError, Simulation, State, load_state, simulate
 
 __all__ = [
     "Scene",
@@ -20,6 +21,7 @@ __all__ = [
     "Simulation",
     "simulate",
     "InstabilityError",
+    "load_state",
     "restitution",
     "Trajectory",
     "load_trajectory",

@@ -7,15 +7,21 @@ same time step as a scene) so the number belongs to the code that runs.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.scene import Scene, SceneError
-from sim.simulate import Simulation, State
+from sim.simulate import GEOMETRIC_OVERLAP_FRACTION, MAX_SPEED, OVERLAP_MARGIN, Simulation, State
+from sim.stability import contact_dt_bound, hertz_impact, hertz_overlap
 
 #: Start this far (m) from touching, so the impact begins inside the run.
 _START_GAP = 1.0e-6
+#: An impact (approach over the start gap, then the contact) must end within
+#: this many steps; slower ones are refused before they start (the approach
+#: runs inside the kernel at about 1 µs a step: a few seconds at most).
+MAX_IMPACT_STEPS = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -52,12 +58,14 @@ def impact(speed: float, against: str = "sphere", scene: Scene | None = None) ->
     scene : Scene, optional
         Source of the contact parameters, integrator and dt (default: the paper's).
     """
-    if not (np.isfinite(speed) and speed > 0):
+    if not (isinstance(speed, (int, float, np.floating)) and np.isfinite(speed) and speed > 0):
         raise ValueError(f"speed = {speed!r}: must be a finite number > 0 (m/s)")
     if against not in ("sphere", "wall"):
         raise ValueError(f"against = {against!r}: must be 'sphere' or 'wall'")
     base = scene or Scene()
     r = base.geometry.sphere_radius
+    reduced_mass = 0.5 * base.mass if against == "sphere" else base.mass
+    _check_speed(base, float(speed), against, reduced_mass)
     if against == "sphere":
         sc = _impact_scene(base, against, 2)
         pos = np.array([[-r - _START_GAP / 2, 0.0, 0.0], [r + _START_GAP / 2, 0.0, 0.0]])
@@ -68,13 +76,19 @@ def impact(speed: float, against: str = "sphere", scene: Scene | None = None) ->
         pos = np.array([[x0, 0.0, 0.0]])
         vel = np.array([[speed, 0.0, 0.0]])
     simulation = Simulation(sc, State(pos, vel, np.zeros_like(pos)))
+    # this impact's own overlap limit: the Hertz overlap at its speed, with margin
+    simulation.limits[0] = min(OVERLAP_MARGIN * hertz_overlap(reduced_mass, base.contact.youngs, speed),
+                               GEOMETRIC_OVERLAP_FRACTION * r)
     momentum_before = vel.sum(axis=0)
     dt = sc.run.dt
-    limit = int(10 * sc.contact_duration(speed) / dt + 10 * _START_GAP / (speed * dt)) + 100
+    limit = _impact_steps(base, float(speed), reduced_mass)
+    # the free flight over the start gap in one call (no force acts before touch)
+    approach = max(int(_START_GAP / (speed * dt)) - 2, 0)
+    simulation.advance(approach)
     touched = False
     contact_steps = 0
     max_overlap = 0.0
-    for _ in range(limit):
+    for _ in range(limit - approach):
         simulation.advance(1)
         overlap = simulation.max_overlap
         if overlap > 0:
@@ -84,7 +98,8 @@ def impact(speed: float, against: str = "sphere", scene: Scene | None = None) ->
         elif touched:
             break
     else:
-        raise RuntimeError(f"the impact at {speed} m/s did not end within {limit} steps")
+        raise RuntimeError(f"the impact at {speed} m/s did not end within {limit} steps "
+                           f"(twice its duration from an integration of the contact ODE)")
     state = simulation.state
     if against == "sphere":
         rebound = state.vel[1, 0] - state.vel[0, 0]
@@ -99,6 +114,51 @@ def impact(speed: float, against: str = "sphere", scene: Scene | None = None) ->
         max_overlap=max_overlap,
         momentum_error=momentum_error,
     )
+
+
+def _impact_steps(scene: Scene, speed: float, reduced_mass: float) -> int:
+    """Steps an impact may take: the approach over the start gap, then twice the
+    contact's duration (from its ODE; t_c ∝ v^{-1/5} undamped), plus slack."""
+    c = scene.contact
+    duration = hertz_impact(reduced_mass, c.youngs, c.gamma_n, speed,
+                            c.normal_force == "clipped").duration
+    return int(math.ceil((_START_GAP / speed + 2.0 * duration) / scene.run.dt)) + 100
+
+
+def _check_speed(scene: Scene, speed: float, against: str, reduced_mass: float) -> None:
+    """Refuse, before any compute, an impact speed the model or the time step cannot take."""
+    c, run, r = scene.contact, scene.run, scene.geometry.sphere_radius
+    fastest = 2.0 * MAX_SPEED if against == "sphere" else MAX_SPEED
+    if speed > fastest:
+        raise ValueError(f"speed = {speed:g} m/s: a run allows spheres up to {MAX_SPEED:g} m/s, "
+                         f"so an impact against a {against} up to {fastest:g} m/s")
+    xi = hertz_overlap(reduced_mass, c.youngs, speed)
+    if xi > GEOMETRIC_OVERLAP_FRACTION * r:
+        v_max = speed * (GEOMETRIC_OVERLAP_FRACTION * r / xi) ** 1.25
+        raise ValueError(
+            f"speed = {speed:g} m/s: a head-on impact against a {against} would compress the "
+            f"contact to ξ_max = (5 μ v²/(4 Y))^(2/5) = {xi * 1e3:.3g} mm = {xi / r:.2f} r_p "
+            f"(contact.youngs = {c.youngs:g}), beyond the {GEOMETRIC_OVERLAP_FRACTION:g} r_p the "
+            f"model allows: this contact takes speeds up to {v_max:.3g} m/s (raise contact.youngs "
+            f"for faster impacts)")
+    bound = contact_dt_bound(run.integrator, reduced_mass, c.youngs, c.gamma_n, speed)
+    if run.dt > bound.dt_max:
+        why = ("resolve its compression in 10 steps" if bound.resolution <= bound.stability
+               else f"be stable with {run.integrator}")
+        raise ValueError(
+            f"speed = {speed:g} m/s: run.dt = {run.dt:g} s is too large for this impact "
+            f"(overlap {bound.profile.max_overlap * 1e6:.4g} µm reached in "
+            f"{bound.profile.compression_time * 1e6:.4g} µs); to {why} it needs "
+            f"run.dt <= {bound.dt_max:.3g} s (see sim.stability)")
+    steps = _impact_steps(scene, speed, reduced_mass)
+    if steps > MAX_IMPACT_STEPS:
+        duration = hertz_impact(reduced_mass, c.youngs, c.gamma_n, speed,
+                                c.normal_force == "clipped").duration
+        raise ValueError(
+            f"speed = {speed:g} m/s: the impact would take {steps:,} steps of run.dt = "
+            f"{run.dt:g} s (approach over {_START_GAP * 1e6:g} µm: {_START_GAP / speed:.3g} s, "
+            f"contact {duration:.3g} s), more than {MAX_IMPACT_STEPS:,}: choose a faster impact "
+            f"(about >= {_START_GAP / (0.5 * MAX_IMPACT_STEPS * run.dt):.2g} m/s at this dt)")
 
 
 def restitution(speed: float, against: str = "sphere", scene: Scene | None = None) -> float:

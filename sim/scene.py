@@ -37,12 +37,18 @@ from typing import Any
 
 import tomli_w
 
+from sim.stability import contact_dt_bound
+
 #: Impact speed (m/s) used to bound the time step: the fastest sphere–sphere
 #: impact we consider ordinary in a swirled dish (the dish moves at 0.09 m/s;
-#: 1 m/s is the hard case of the tests).
+#: 1 m/s is the hard case of the tests). It is also the bounds' margin: the
+#: dish's own impacts are ten times slower, and softer.
 DT_REFERENCE_SPEED = 1.0
-#: The time step must resolve a contact with at least this many steps.
-DT_MIN_STEPS_PER_CONTACT = 20
+#: The time step must resolve the compression of a contact (touch to largest
+#: overlap, with its damping) with at least this many steps; undamped this is
+#: 20 steps per contact. The stability bound of each integrator for the damped
+#: contact is derived in :mod:`sim.stability`.
+from sim.stability import MIN_STEPS_PER_COMPRESSION as DT_MIN_STEPS_PER_COMPRESSION  # noqa: E402
 
 
 #: Per integrator, the largest dt / h for which the implicit viscous shear
@@ -268,29 +274,29 @@ class Scene:
     def contact_duration(self, speed: float = DT_REFERENCE_SPEED) -> float:
         """Duration (s) of an undamped head-on Hertz contact between two spheres.
 
-        t_c = 2.9432 (μ / Y)^(2/5) v^(-1/5) with the reduced mass μ = m/2
+        t_c = 3.2181 (μ / Y)^(2/5) v^(-1/5) with the reduced mass μ = m/2
         (Landau & Lifshitz, Theory of Elasticity, §9; the constant is
-        2 ∫₀¹ dx/√(1 − x^(5/2)) (5/4)^(2/5)).
+        2 ∫₀¹ dx/√(1 − x^(5/2)) · (5/4)^(2/5) = 2 · 1.47160 · 1.09340).
         """
         mu = 0.5 * self.mass
-        return 2.9432 * (mu / self.contact.youngs) ** 0.4 * speed ** (-0.2)
+        return 3.2181 * (mu / self.contact.youngs) ** 0.4 * speed ** (-0.2)
+
+    def dt_bound(self, speed: float = DT_REFERENCE_SPEED):
+        """Both time-step bounds (s) of a sphere–sphere contact at ``speed``: a
+        :class:`sim.stability.DtBound` (resolution of the damped compression,
+        and stability of this scene's integrator at every overlap reached)."""
+        c = self.contact
+        return contact_dt_bound(self.run.integrator, 0.5 * self.mass, c.youngs, c.gamma_n, speed)
 
     def max_dt(self) -> float:
-        """Largest time step (s) allowed: the contact at 1 m/s in 20 steps."""
-        return self.contact_duration(DT_REFERENCE_SPEED) / DT_MIN_STEPS_PER_CONTACT
+        """Largest time step (s) allowed: the damped contact at 1 m/s resolved and stable."""
+        return self.dt_bound(DT_REFERENCE_SPEED).dt_max
 
     # validation --------------------------------------------------------
     def validate(self) -> None:
         for name in _SECTIONS:
             getattr(self, name).validate()
-        dt_max = self.max_dt()
-        if self.run.dt > dt_max:
-            raise SceneError(
-                f"run.dt = {self.run.dt!r} s is too large for the contact: a sphere–sphere "
-                f"impact at {DT_REFERENCE_SPEED} m/s lasts {self.contact_duration() * 1e3:.3f} ms "
-                f"(Hertz, Y = {self.contact.youngs:g}, m = {self.mass * 1e3:.4g} g); "
-                f"dt must be <= that / {DT_MIN_STEPS_PER_CONTACT} = {dt_max:.3g} s"
-            )
+        self._validate_dt()
         if self.contact.shear_treatment == "implicit":
             bound = SLIP_RESPONSE_BOUND[self.run.integrator]
             if self.run.dt > bound * self.contact.slip_response_time:
@@ -309,6 +315,36 @@ class Scene:
                     f"radius {self.geometry.dish_radius} m with spheres of radius "
                     f"{self.geometry.sphere_radius} m: allowed 1 … {n_max}"
                 )
+
+    def _validate_dt(self) -> None:
+        """Refuse a time step that does not resolve, or is unstable for, the damped contact."""
+        c, run = self.contact, self.run
+        bound = self.dt_bound(DT_REFERENCE_SPEED)
+        prof = bound.profile
+        root = math.sqrt(prof.max_overlap)
+        k, damping = 1.5 * c.youngs * root, c.gamma_n * root
+        zeta = damping / (2.0 * math.sqrt(k * 0.5 * self.mass))
+        contact = (
+            f"a sphere–sphere impact at {DT_REFERENCE_SPEED:g} m/s (contact.youngs = {c.youngs:g}, "
+            f"contact.gamma_n = {c.gamma_n:g}, m = {self.mass * 1e3:.4g} g) reaches an overlap of "
+            f"{prof.max_overlap * 1e6:.4g} µm in {prof.compression_time * 1e6:.4g} µs"
+        )
+        if run.dt > bound.resolution:
+            raise SceneError(
+                f"run.dt = {run.dt!r} s is too large for the contact: {contact}; resolving that "
+                f"compression in {DT_MIN_STEPS_PER_COMPRESSION} steps needs dt <= "
+                f"{bound.resolution:.3g} s (allowed maximum)"
+            )
+        if run.dt > bound.stability:
+            raise SceneError(
+                f"run.dt = {run.dt!r} s is unstable for run.integrator = {run.integrator!r} with "
+                f"contact.gamma_n = {c.gamma_n:g}: {contact}, where the linearised contact has "
+                f"stiffness 1.5 Y √ξ = {k:.4g} N/m and damping γ_n √ξ = {damping:.4g} kg/s "
+                f"(ζ = {zeta:.3g}); {run.integrator} is stable there only for dt <= "
+                f"{bound.stability:.3g} s (allowed maximum; see sim.stability): reduce run.dt, "
+                f"lower contact.gamma_n" + (" or use run.integrator = 'verlet'"
+                                              if run.integrator == "gear6" else "")
+            )
 
     # serialisation -----------------------------------------------------
     def to_dict(self) -> dict[str, dict[str, Any]]:

@@ -40,8 +40,11 @@ from sim.forces import (
     P_YOUNGS,
     EffectFlags,
 )
+from sim.initial import STATE_COLUMNS, check_initial_state, load_state  # noqa: F401 (re-exported)
 from sim.integrators import (
     OK,
+    OVERLAP_TOO_LARGE,
+    PAIR_LIST_FULL,
     STATUS_TEXT,
     make_advance,
     make_force_evaluator,
@@ -52,12 +55,32 @@ from sim.scene import Scene, SceneError
 
 #: The neighbour-list skin as a fraction of the sphere radius.
 SKIN_FRACTION = 0.2
-#: A run is declared unstable beyond this overlap (fraction of r_p). A head-on
-#: impact at 1 m/s reaches 0.12 r_p with the paper's Y; 0.25 r_p is an impact
-#: at about 5.6 m/s, far beyond anything the dish drives.
-MAX_OVERLAP_FRACTION = 0.25
-#: ... or beyond this speed (m/s); the dish itself moves at 0.09 m/s.
+#: A run is declared unstable beyond this speed (m/s); the dish itself moves
+#: at 0.09 m/s.
 MAX_SPEED = 10.0
+#: ... or beyond this multiple of the largest overlap a head-on impact at
+#: MAX_SPEED can make (:func:`overlap_limit`) ...
+OVERLAP_MARGIN = 1.5
+#: ... and never beyond this fraction of r_p: at ξ = r_p a wall contact reaches
+#: the sphere's centre (its normal flips), and Hertz's small-strain law is far
+#: past its use. With the paper's Y this is the limit that holds (an impact at
+#: 10 m/s would compress the contact beyond r_p); a head-on impact reaches
+#: 0.5 r_p at about 6 m/s (sphere–sphere) or 4 m/s (wall).
+GEOMETRIC_OVERLAP_FRACTION = 0.5
+
+
+def overlap_limit(scene: Scene, speed: float = MAX_SPEED) -> float:
+    """Largest overlap (m) of a run whose spheres move at most at ``speed`` (m/s).
+
+    With the force Y ξ^{3/2}, a head-on impact of reduced mass μ at relative
+    speed v stops at ½ μ v² = (2/5) Y ξ^{5/2}, ξ_max = (5 μ v² / (4 Y))^{2/5};
+    damping only lowers it. Two spheres at up to ``speed`` meet at up to
+    2 ``speed`` with μ = m/2 (a wall, μ = m at ``speed``, overlaps less):
+    ξ_max = (5 m speed² / (2 Y))^{2/5}. The limit is OVERLAP_MARGIN times that,
+    at most GEOMETRIC_OVERLAP_FRACTION r_p.
+    """
+    xi = (5.0 * scene.mass * speed * speed / (2.0 * scene.contact.youngs)) ** 0.4
+    return min(OVERLAP_MARGIN * xi, GEOMETRIC_OVERLAP_FRACTION * scene.geometry.sphere_radius)
 
 
 class InstabilityError(RuntimeError):
@@ -70,10 +93,27 @@ class InstabilityError(RuntimeError):
         self.sphere = sphere
         self.saved = saved
         where = f"; the samples recorded so far are kept in {saved}" if saved else ""
+        reason, advice = _INSTABILITY_ADVICE.get(reason, (reason, _DEFAULT_ADVICE))
         super().__init__(
             f"numerical instability at step {step} (t = {time_s:.6f} s), sphere {sphere}: "
-            f"{reason}{where}. Reduce run.dt or check the contact parameters."
+            f"{reason}{where}. {advice}"
         )
+
+
+_DEFAULT_ADVICE = "Reduce run.dt or check the contact parameters."
+# what each stop of the step loop means, and what to do about it
+_INSTABILITY_ADVICE = {
+    STATUS_TEXT[OVERLAP_TOO_LARGE]: (
+        "an overlap exceeds the largest a head-on impact at the speed limit can make "
+        f"({OVERLAP_MARGIN:g} × the Hertz overlap at {MAX_SPEED:g} m/s, at most "
+        f"{GEOMETRIC_OVERLAP_FRACTION:g} r_p; sim.simulate.overlap_limit)",
+        "Spheres met faster than the contact law allows (contact.youngs too soft for the "
+        "speeds, or an initial state moving too fast), or the integration went unstable "
+        "(check run.dt against sim.stability)."),
+    STATUS_TEXT[PAIR_LIST_FULL]: (
+        STATUS_TEXT[PAIR_LIST_FULL],
+        "Check run.n and the initial state (spheres piled beyond a monolayer)."),
+}
 
 
 @dataclass(frozen=True)
@@ -106,45 +146,6 @@ class State:
     def at_rest(cls, pos: np.ndarray) -> "State":
         pos = np.asarray(pos, dtype=float)
         return cls(pos, np.zeros_like(pos), np.zeros_like(pos))
-
-
-STATE_COLUMNS = ("x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz")
-
-
-def load_state(path: str | Path) -> tuple[State, float]:
-    """A state to start from, and its time (s).
-
-    ``.h5``/``.hdf5``: the last sample of a trajectory (to continue a run);
-    ``.csv``: one row per sphere with the header ``x,y,z,vx,vy,vz,wx,wy,wz``
-    (m, m/s, rad/s, dish frame; time 0); ``.npz``: arrays ``pos``, ``vel``,
-    ``omega`` (and optionally ``t``).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"initial state {str(path)!r} does not exist")
-    suffix = path.suffix.lower()
-    if suffix in (".h5", ".hdf5"):
-        from sim.trajectory import load_trajectory
-
-        traj = load_trajectory(path)
-        if traj.n_samples == 0:
-            raise ValueError(f"{path}: the trajectory has no samples to start from")
-        return State(traj.pos[-1], traj.vel[-1], traj.omega[-1]), float(traj.t[-1])
-    if suffix == ".csv":
-        with open(path) as f:
-            header = [h.strip() for h in f.readline().split(",")]
-        if tuple(header) != STATE_COLUMNS:
-            raise ValueError(f"{path}: the header must be {','.join(STATE_COLUMNS)}, got {','.join(header)}")
-        rows = np.atleast_2d(np.loadtxt(path, delimiter=",", skiprows=1))
-        return State(rows[:, 0:3], rows[:, 3:6], rows[:, 6:9]), 0.0
-    if suffix == ".npz":
-        with np.load(path) as data:
-            missing = {"pos", "vel", "omega"} - set(data.files)
-            if missing:
-                raise ValueError(f"{path}: missing arrays {sorted(missing)} (need pos, vel, omega)")
-            t0 = float(data["t"]) if "t" in data.files else 0.0
-            return State(data["pos"], data["vel"], data["omega"]), t0
-    raise ValueError(f"{path}: an initial state must be .h5, .csv or .npz, not {suffix or 'no suffix'!r}")
 
 
 def parameters(scene: Scene) -> np.ndarray:
@@ -221,6 +222,7 @@ class Simulation:
     """
 
     def __init__(self, scene: Scene, initial: State | None = None, t0: float = 0.0):
+        check_initial_state(scene, initial, t0)  # a given state, and the start time
         if initial is None:
             if scene.run.initial == "given":
                 raise SceneError("run.initial = 'given' but no initial state was passed")
@@ -238,7 +240,7 @@ class Simulation:
         r = scene.geometry.sphere_radius
         self.skin = SKIN_FRACTION * r
         self.cutoff = 2.0 * r + self.skin
-        self.limits = np.array([MAX_OVERLAP_FRACTION * r, MAX_SPEED])
+        self.limits = np.array([overlap_limit(scene), MAX_SPEED])
         self.rng = seed_state(scene.run.seed)
         self.pair_i = np.zeros(PAIRS_PER_SPHERE * n + 16, dtype=np.int64)
         self.pair_j = np.zeros_like(self.pair_i)

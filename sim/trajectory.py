@@ -63,6 +63,7 @@ __all__ = [
     "Trajectory",
     "TrajectoryWriter",
     "load_trajectory",
+    "open_trajectory_file",
     "write_extxyz",
 ]
 
@@ -453,25 +454,7 @@ def load_trajectory(path) -> Trajectory:
         in SWMR mode; every other failure is reported at once.
     """
     path = Path(os.fspath(path))
-    if not path.is_file():
-        raise FileNotFoundError(f"trajectory file not found: {path}")
-    if not h5py.is_hdf5(path):
-        raise ValueError(f"not an HDF5 file: {path}")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as err:
-        if _OPEN_FOR_WRITE not in str(err):
-            # truncated, damaged, unreadable: say so at once (an SWMR retry
-            # would keep re-reading a damaged file until killed)
-            raise ValueError(f"cannot read trajectory {path}: {_hdf5_reason(err)}") from None
-        # A file whose SWMR writer was killed (or is still running) keeps its
-        # "open for writing" flag; an SWMR reader may open it all the same.
-        # HDF5 has already checked its size against the superblock.
-        try:
-            f = h5py.File(path, "r", swmr=True)
-        except OSError as err2:
-            raise ValueError(f"cannot read trajectory {path} (left open by its writer): "
-                             f"{_hdf5_reason(err2)}") from None
+    f = open_trajectory_file(path)
     try:
         with f:
             arrays, attrs, created, checks = _read_file(f, path)
@@ -505,6 +488,36 @@ def load_trajectory(path) -> Trajectory:
                           created_utc=created, **attrs)
     except ValueError as err:
         raise ValueError(f"{path}: inconsistent trajectory: {err}") from None
+
+
+def open_trajectory_file(path) -> h5py.File:
+    """Open a trajectory file read-only with h5py, also a killed run's ``.partial``.
+
+    Only a file left "open for writing" (a killed or running SWMR writer) is
+    opened in SWMR mode; a truncated or damaged file raises ValueError at
+    once, naming it (an SWMR retry would re-read it until killed). The data
+    are not checked against their checksums here: :func:`load_trajectory`
+    does that.
+    """
+    path = Path(os.fspath(path))
+    if not path.is_file():
+        raise FileNotFoundError(f"trajectory file not found: {path}")
+    if not h5py.is_hdf5(path):
+        raise ValueError(f"not an HDF5 file: {path}")
+    try:
+        return h5py.File(path, "r")
+    except OSError as err:
+        if _OPEN_FOR_WRITE not in str(err):
+            # truncated, damaged, unreadable: say so at once
+            raise ValueError(f"cannot read trajectory {path}: {_hdf5_reason(err)}") from None
+    # A file whose SWMR writer was killed (or is still running) keeps its
+    # "open for writing" flag; an SWMR reader may open it all the same.
+    # HDF5 has already checked its size against the superblock.
+    try:
+        return h5py.File(path, "r", swmr=True)
+    except OSError as err:
+        raise ValueError(f"cannot read trajectory {path} (left open by its writer): "
+                         f"{_hdf5_reason(err)}") from None
 
 
 def _read_file(f, path):

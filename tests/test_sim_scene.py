@@ -30,7 +30,7 @@ def test_toml_round_trip_and_digest(tmp_path):
     ({"geometry.dish_radius": 0.0}, r"geometry.dish_radius = 0.0: must be"),
     ({"run.n": 0}, r"run.n = 0: must be an integer >= 1"),
     ({"run.n": 79}, r"run.n = 79 .* allowed 1 … 78"),
-    ({"run.dt": 1e-3}, r"run.dt = 0.001 s is too large .* dt must be <= .*7.8\de-05 s"),
+    ({"run.dt": 1e-3}, r"run.dt = 0.001 s is too large .* dt <= 7.8\de-05 s \(allowed maximum\)"),
     ({"run.sample_interval": 0.02001}, r"run.sample_interval = 0.02001 s is not a multiple of run.dt"),
     ({"run.record": 0.03}, r"run.record = 0.03 s is not a multiple of run.sample_interval"),
     ({"run.integrator": "rk4"}, r"run.integrator = 'rk4': must be one of 'gear6', 'verlet'"),

@@ -51,22 +51,23 @@ def _slice(text, n):
 def run(args) -> int:
     from pathlib import Path
 
-    import h5py
     import numpy as np
     import pandas as pd
 
     import vision
+    from sim.trajectory import open_trajectory_file
 
     path = Path(args.run)
     if not path.exists():
         raise FileNotFoundError(f"no such trajectory file: {path}")
     try:
-        with h5py.File(path, "r") as f:
+        # also a killed run's .partial (its datasets may differ by one block)
+        with open_trajectory_file(path) as f:
             missing = [k for k in ("t", "pos") if k not in f]
             if missing:
                 raise ValueError(f"{path}: not a trajectory file, missing datasets {missing}")
-            n_t = f["pos"].shape[0]
-            sl = _slice(args.frames, n_t)
+            n_t = min(f["pos"].shape[0], f["t"].shape[0])
+            sl = slice(*_slice(args.frames, n_t).indices(n_t))
             t = f["t"][sl]
             pos = f["pos"][sl]
             vel = f["vel"][sl] if (args.blur and "vel" in f) else None

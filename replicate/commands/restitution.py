@@ -16,7 +16,10 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from sim import Scene
+    import math
+    import sys
+
+    from sim import InstabilityError, Scene
     from sim.restitution import impact
 
     scene = Scene.load(args.config) if args.config else Scene()
@@ -26,13 +29,25 @@ def run(args) -> int:
     if overrides:
         scene = scene.replace(**overrides)
     for speed in args.speed:
-        if not speed > 0:
-            raise ValueError(f"--speed = {speed!r}: must be > 0 (m/s)")
+        if not (math.isfinite(speed) and speed > 0):
+            raise ValueError(f"--speed = {speed!r}: must be a finite number > 0 (m/s)")
     c = scene.contact
     print(f"Y = {c.youngs:g}, gamma_n = {c.gamma_n:g}, normal force {c.normal_force}, "
           f"{scene.run.integrator}, dt = {scene.run.dt:g} s, against {args.against}")
+    failed = []
     for speed in args.speed:
-        result = impact(speed, args.against, scene)
+        # one speed the contact cannot take must not lose the others
+        try:
+            result = impact(speed, args.against, scene)
+        except (ValueError, InstabilityError, RuntimeError) as exc:
+            failed.append(speed)
+            print(f"v = {speed:g} m/s: failed: {exc}", file=sys.stderr)
+            continue
         print(f"v = {speed:g} m/s: e = {result.restitution:.4f}, contact {result.contact_time * 1e3:.3f} ms, "
               f"max overlap {result.max_overlap * 1e6:.1f} µm")
+    if failed:
+        print(f"replicate restitution: error: {len(failed)} of {len(args.speed)} speeds failed "
+              f"({', '.join(f'{v:g}' for v in failed)} m/s); the others are printed above",
+              file=sys.stderr)
+        return 2
     return 0

@@ -43,11 +43,24 @@ def scene_from_args(args, initial=None):
     return scene.replace(**overrides) if overrides else scene
 
 
+def _restitution_note(scene, speed: float = 0.1) -> str:
+    """' (e = … at 0.1 m/s)' for the scene's contact, or '' where that impact cannot be
+    computed (a soft contact the model or dt cannot take at that speed): the note
+    is information, never a reason not to run a valid scene."""
+    from sim import InstabilityError
+    from sim.restitution import restitution
+
+    try:
+        e = restitution(speed, scene=scene)
+    except (ValueError, RuntimeError, InstabilityError):
+        return ""
+    return f" (e = {e:.3f} at {speed:g} m/s)"
+
+
 def run(args) -> int:
     from pathlib import Path
 
     from sim import InstabilityError, simulate
-    from sim.restitution import restitution
     from sim.simulate import load_state
     from sim.trajectory import load_trajectory, write_extxyz
 
@@ -59,10 +72,9 @@ def run(args) -> int:
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise ValueError(f"--out = {args.out!r}: must end in .h5 or .hdf5")
     out.parent.mkdir(parents=True, exist_ok=True)
-    e = restitution(0.1, scene=scene)
     print(f"scene: N = {scene.run.n}, {scene.run.integrator}, dt = {scene.run.dt:g} s, "
           f"relax {scene.run.relax:g} s, record {scene.run.record:g} s, seed {scene.run.seed}; "
-          f"normal force {scene.contact.normal_force} (e = {e:.3f} at 0.1 m/s), "
+          f"normal force {scene.contact.normal_force}{_restitution_note(scene)}, "
           f"shear {scene.contact.shear_treatment}")
     try:
         # memory stays flat: the trajectory is streamed to disk, not returned

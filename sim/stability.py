@@ -1,0 +1,331 @@
+"""Time-step bounds of the damped Hertz contact and of the friction treatments.
+
+The scene refuses a time step outside these bounds (:meth:`sim.scene.Scene.validate`);
+this module holds their derivation and the numbers.
+
+The damped Hertz contact
+------------------------
+Two spheres (reduced mass μ = m/2; a sphere on a wall: μ = m) meeting head-on
+at speed v obey, while they overlap by ξ > 0 (Eq. 2 of the paper),
+
+    μ ξ'' = −Y ξ^{3/2} − γ_n √ξ ξ'.
+
+*Largest overlap.* Without damping, energy conservation
+½ μ v² = ∫₀^ξ Y s^{3/2} ds = (2/5) Y ξ^{5/2} gives
+
+    ξ_max(v) = (5 μ v² / (4 Y))^{2/5}                    (Hertz),
+
+and damping only lowers it. With damping there is no closed form: the
+overlap actually reached, ξ_m(v), and the compression time t_m(v) (touch to
+largest overlap) come from an integration of the ODE above (scipy DOP853,
+:func:`hertz_impact`). At the paper's Y = 1e5, m = 1.309 g and v = 1 m/s:
+ξ_max = 582 µm; ξ_m = 467 µm at γ_n = 30, 198 µm at 300, 96 µm at 1000.
+
+*Linearised contact.* About an overlap ξ the force has the tangent stiffness
+k = dF/dξ = (3/2) Y √ξ and the damping c = γ_n √ξ, so near ξ the contact is
+the damped oscillator μ x'' = −k x − c x' with ω² = k/μ and
+ζ = c / (2 √(k μ)). Both ω dt and ζ grow as ξ^{1/4}: the hardest point of a
+contact is its largest overlap, and the overlaps 0 < ξ ≤ ξ_m span the ray
+(a, b) = s (a_m, b_m), 0 < s ≤ 1, of the two numbers
+
+    a = k dt² / μ = (ω dt)²,   b = c dt / μ = 2 ζ ω dt,
+
+with a_m, b_m those at ξ_m (s = √(ξ/ξ_m)).
+
+*Amplification matrix.* Applied to that linear equation, each integrator is
+a linear map of its state over one step, z ← M(a, b) z (:func:`step_matrix`):
+
+* velocity Verlet (kick–drift–kick, the force at t + dt sees the half-step
+  velocity), state (x, v dt, acc dt²), 3×3:
+  v½ = v + acc/2, x' = x + v½, acc' = −a x' − b v½, v' = v½ + acc'/2;
+* Gear's sixth-order predictor–corrector, state Nordsieck's r_k = dt^k/k! x^(k),
+  k = 0…5, 6×6: M = (I + c eᵀ) P, P the Pascal (Taylor) predictor,
+  c = (3/16, 251/360, 1, 11/18, 1/6, 1/60) the corrector, and
+  eᵀ z = −(a/2) z₀ − (b/2) z₁ − z₂ the corrector's residual (dt²/2 times the
+  acceleration at the predicted position and velocity, minus the predicted r₂).
+
+The step is stable when the spectral radius ρ(M) ≤ 1; above, a mode grows
+every step and the contact creates energy (e > 1, or a wrong e). The
+critical ω dt of each integrator against ζ (:func:`critical_omega_dt`):
+
+    ζ          0      0.1    0.3    0.5    1      2      5      10
+    Verlet     2.00   1.81   1.49   1.24   0.83   0.47   0.198  0.100
+    Gear6      0.313  0.499  0.247  0.157  0.081  0.041  0.0171 0.0091
+
+For ζ → 0 Verlet's is the classic ω dt < 2; for large ζ both become a bound
+on the damping alone, b = c dt/μ = 2 ζ ω dt < 2.0 (Verlet: the damping
+force is a forward-Euler step of the half-step velocity) and < 0.18 (Gear6:
+the corrector amplifies a fast velocity-dependent force). So Gear6, the
+paper's integrator, is ten times more sensitive to a large γ_n. The bound
+of a scene, :func:`stable_dt`, is the largest dt for which every overlap
+0 < ξ ≤ ξ_m(v_ref) is stable (ρ is not monotone in ζ, so the whole ray is
+scanned, not its end alone).
+
+*Resolution.* A stable step may still not resolve the contact. The scene
+asks for at least ten steps over the compression, t_m(v_ref) / dt ≥ 10:
+without damping t_m = t_c/2, the old rule dt ≤ t_c(1 m/s)/20; with damping
+the compression is shorter (heavily damped contacts stop within a few ξ/v).
+
+Numbers at the paper's parameters (Y = 1e5, m = 1.309 g, v_ref = 1 m/s,
+sphere–sphere), largest dt (s) allowed (``python -m sim.stability`` prints
+them):
+
+    γ_n      resolution t_m/10    stable Gear6    stable Verlet
+    30       7.1e-05              1.5e-04         6.6e-04
+    300      3.0e-05              2.4e-05         3.0e-04
+    1000     1.4e-05              1.1e-05         1.4e-04
+
+(see docs/STABILITY.md for the measured restitution on both sides of each
+edge). The paper's dt = 5e-5 s is inside for γ_n = 30 only.
+
+The friction treatments
+-----------------------
+The viscous shear F = −γ_s v_s decays a slip by the rate λ = γ_s k, where
+k = Σ 1/m + r_p² Σ 1/I is the slip a unit tangential impulse makes
+(3.5/m at a wall, 7/m between two spheres). As a force of the integrator
+(``shear_treatment = "explicit"``) this is the linear equation above with
+a = 0 and b = λ dt: stable for λ dt < 2 (Verlet; monotone only below 1) and
+λ dt < 0.18 (Gear6, translation alone), see :func:`explicit_shear_bound`. At
+the paper's dt, λ dt = 2.67 (wall) and 5.35 (pair): outside for both; this
+treatment is kept selectable as the documented demonstration of that
+stiffness (the Coulomb cap keeps it bounded), and the scene does not refuse
+it. ``"implicit"`` uses γ_s/(1 + λ h), so λ_eff dt < dt/h for every γ_s: the
+scene bounds dt/h (:data:`sim.scene.SLIP_RESPONSE_BOUND`, half of each
+integrator's monotone bound). ``"impulse"`` applies the exact solution of
+the viscous law over a step, v ← v e^{−λ dt} (capped by Coulomb), after the
+step: unconditionally stable, no bound.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = [
+    "ContactProfile",
+    "DtBound",
+    "step_matrix",
+    "spectral_radius",
+    "critical_omega_dt",
+    "hertz_overlap",
+    "hertz_impact",
+    "stable_dt",
+    "contact_dt_bound",
+    "explicit_shear_bound",
+    "MIN_STEPS_PER_COMPRESSION",
+]
+
+#: The compression of a contact (touch to largest overlap) must take at least
+#: this many steps (20 per undamped contact, the rule of the paper's dt).
+MIN_STEPS_PER_COMPRESSION = 10
+
+#: ρ(M) above 1 by more than this is growth, not round-off.
+_RHO_TOLERANCE = 1e-9
+
+_GEAR2_CORRECTOR = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
+_PASCAL6 = np.array([[math.comb(j, i) for j in range(6)] for i in range(6)], dtype=float)
+# the overlaps scanned along the ray, as s = √(ξ/ξ_m)
+_RAY = np.geomspace(1e-3, 1.0, 48)
+
+
+def step_matrix(integrator: str, a, b) -> np.ndarray:
+    """Amplification matrix of one step on μ x'' = −k x − c x'.
+
+    Parameters
+    ----------
+    integrator : {"gear6", "verlet"}
+    a, b : float or array_like (same shape S)
+        a = k dt²/μ = (ω dt)², b = c dt/μ = 2 ζ ω dt.
+
+    Returns
+    -------
+    ndarray, shape S + (K, K)
+        K = 6 (Gear6, Nordsieck state) or 3 (Verlet: x, v dt, acc dt²).
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    a, b = np.broadcast_arrays(a, b)
+    if integrator == "gear6":
+        residual = np.zeros(a.shape + (6,))
+        residual[..., 0] = -0.5 * a
+        residual[..., 1] = -0.5 * b
+        residual[..., 2] = -1.0
+        correct = np.eye(6) + _GEAR2_CORRECTOR[:, None] * residual[..., None, :]
+        return correct @ _PASCAL6
+    if integrator == "verlet":
+        m = np.zeros(a.shape + (3, 3))
+        for col in range(3):
+            x, v, acc = (1.0 if col == k else 0.0 for k in range(3))
+            v_half = v + 0.5 * acc
+            x1 = x + v_half
+            acc1 = -a * x1 - b * v_half
+            m[..., 0, col] = x1
+            m[..., 1, col] = v_half + 0.5 * acc1
+            m[..., 2, col] = acc1
+        return m
+    raise ValueError(f"integrator = {integrator!r}: must be 'gear6' or 'verlet'")
+
+
+def spectral_radius(integrator: str, a, b) -> np.ndarray:
+    """ρ(M(a, b)): the largest modulus of the amplification matrix's eigenvalues."""
+    return np.abs(np.linalg.eigvals(step_matrix(integrator, a, b))).max(axis=-1)
+
+
+def _first_unstable(rho_max, lo: float, hi: float, grid: int = 200) -> float:
+    """The smallest x in (lo, hi] where rho_max(x) > 1 (first crossing, bisected); inf if none."""
+    xs = np.geomspace(lo, hi, grid)
+    prev = lo
+    for x in xs:
+        if rho_max(x) > 1.0 + _RHO_TOLERANCE:
+            left, right = prev, x
+            for _ in range(60):
+                mid = 0.5 * (left + right)
+                if rho_max(mid) > 1.0 + _RHO_TOLERANCE:
+                    right = mid
+                else:
+                    left = mid
+            return left
+        prev = x
+    return math.inf
+
+
+@lru_cache(maxsize=None)
+def critical_omega_dt(integrator: str, zeta: float) -> float:
+    """Largest ω dt below which every step of the linear oscillator with damping ratio ζ is stable."""
+    def rho(h):
+        return float(spectral_radius(integrator, h * h, 2.0 * zeta * h))
+
+    return _first_unstable(rho, 1e-4, 10.0)
+
+
+@lru_cache(maxsize=None)
+def explicit_shear_bound(integrator: str) -> float:
+    """Largest λ dt (λ = γ_s k) for which an explicit viscous shear force is stable."""
+    return _first_unstable(lambda b: float(spectral_radius(integrator, 0.0, b)), 1e-4, 10.0)
+
+
+def hertz_overlap(reduced_mass: float, youngs: float, speed: float) -> float:
+    """ξ_max = (5 μ v² / (4 Y))^{2/5} (m): the largest overlap of an undamped impact."""
+    return (5.0 * reduced_mass * speed * speed / (4.0 * youngs)) ** 0.4
+
+
+@dataclass(frozen=True)
+class ContactProfile:
+    """A head-on damped Hertz impact, from an integration of its ODE."""
+
+    max_overlap: float        # ξ_m (m)
+    compression_time: float   # touch to largest overlap (s)
+    duration: float           # touch to separation (s); inf if it never separates
+    restitution: float        # rebound speed / impact speed
+
+
+@lru_cache(maxsize=4096)
+def hertz_impact(reduced_mass: float, youngs: float, gamma_n: float, speed: float,
+                 clip: bool = True) -> ContactProfile:
+    """Integrate μ ξ'' = −(Y ξ^{3/2} + γ_n √ξ ξ') from touch at ``speed`` (scipy DOP853).
+
+    The time is scaled by the undamped duration, so that soft and stiff
+    contacts cost the same. ``clip``: the force never pulls.
+    """
+    from scipy.integrate import solve_ivp
+
+    scale_x = hertz_overlap(reduced_mass, youngs, speed)
+    scale_t = scale_x / speed
+    # in units of scale_x and scale_t: x'' = −(5/4)(x^{3/2} + β √x x')
+    beta = gamma_n * speed / (youngs * scale_x)
+
+    def rhs(t, y):
+        x, rate = y
+        if x <= 0.0:
+            return [rate, 0.0]
+        f = math.sqrt(x) * (x + beta * rate)
+        if clip and f < 0.0:
+            f = 0.0
+        return [rate, -1.25 * f]
+
+    def stopped(t, y):
+        return y[1]
+
+    def separated(t, y):
+        return y[0]
+
+    stopped.direction = -1
+    separated.terminal = True
+    separated.direction = -1
+    # touching with ξ = 0 exactly is a fixed point of the event: start a hair in
+    sol = solve_ivp(rhs, (0.0, 1e4), [1e-12, 1.0], method="DOP853", rtol=1e-10, atol=1e-14,
+                    events=(stopped, separated), max_step=0.05)
+    if len(sol.t_events[0]) == 0:
+        raise RuntimeError(f"the damped contact at {speed} m/s did not stop (integration failed)")
+    t_m = float(sol.t_events[0][0])
+    x_m = float(sol.y_events[0][0][0])
+    if len(sol.t_events[1]):
+        duration = float(sol.t_events[1][0])
+        e = float(-sol.y_events[1][0][1])
+    else:
+        duration, e = math.inf, 0.0
+    return ContactProfile(x_m * scale_x, t_m * scale_t, duration * scale_t, e)
+
+
+@dataclass(frozen=True)
+class DtBound:
+    """The largest time steps (s) a contact allows, and why."""
+
+    resolution: float     # t_m / MIN_STEPS_PER_COMPRESSION
+    stability: float      # ρ(M) ≤ 1 at every overlap up to ξ_m
+    profile: ContactProfile
+
+    @property
+    def dt_max(self) -> float:
+        return min(self.resolution, self.stability)
+
+
+@lru_cache(maxsize=None)
+def stable_dt(integrator: str, reduced_mass: float, youngs: float, gamma_n: float,
+              max_overlap: float) -> float:
+    """Largest dt (s) stable at every overlap 0 < ξ ≤ ``max_overlap`` of the linearised contact."""
+    root = math.sqrt(max_overlap)
+    k_per_mu = 1.5 * youngs * root / reduced_mass
+    c_per_mu = gamma_n * root / reduced_mass
+
+    def rho_max(dt):
+        return float(spectral_radius(integrator, _RAY * k_per_mu * dt * dt, _RAY * c_per_mu * dt).max())
+
+    # ω dt = 1e-4 … 10 at the largest overlap spans every case
+    omega = math.sqrt(k_per_mu)
+    return _first_unstable(rho_max, 1e-4 / omega, 10.0 / omega)
+
+
+def contact_dt_bound(integrator: str, reduced_mass: float, youngs: float, gamma_n: float,
+                     speed: float) -> DtBound:
+    """Both time-step bounds (s) of a head-on contact at ``speed`` (m/s)."""
+    profile = hertz_impact(reduced_mass, youngs, gamma_n, speed)
+    return DtBound(
+        resolution=profile.compression_time / MIN_STEPS_PER_COMPRESSION,
+        stability=stable_dt(integrator, reduced_mass, youngs, gamma_n, profile.max_overlap),
+        profile=profile,
+    )
+
+
+def _table() -> str:  # pragma: no cover - prints the docstring's numbers
+    mass = 4.0 / 3.0 * math.pi * 0.005**3 * 2500.0
+    lines = ["zeta   " + "  ".join(f"{z:6g}" for z in (0, 0.1, 0.3, 0.5, 1, 2, 5, 10))]
+    for integ in ("verlet", "gear6"):
+        lines.append(f"{integ:7s}" + "  ".join(f"{critical_omega_dt(integ, z):6.4g}"
+                                                for z in (0, 0.1, 0.3, 0.5, 1, 2, 5, 10)))
+    lines.append(f"explicit shear lambda dt bound: verlet {explicit_shear_bound('verlet'):.3f}, "
+                 f"gear6 {explicit_shear_bound('gear6'):.3f}")
+    lines.append("gamma_n  xi_m(um)  t_m(us)  resolution  stable_gear6  stable_verlet")
+    for g in (0.0, 30.0, 300.0, 1000.0, 3000.0):
+        bg = contact_dt_bound("gear6", mass / 2, 1e5, g, 1.0)
+        bv = contact_dt_bound("verlet", mass / 2, 1e5, g, 1.0)
+        lines.append(f"{g:7g}  {bg.profile.max_overlap * 1e6:8.1f}  {bg.profile.compression_time * 1e6:7.1f}"
+                     f"  {bg.resolution:10.3g}  {bg.stability:12.3g}  {bv.stability:13.3g}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    print(_table())
