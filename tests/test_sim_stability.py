@@ -60,15 +60,16 @@ def test_verlet_bounds_are_the_closed_forms():
 ])
 def test_principal_eigenvalues_follow_the_exact_solution(integrator, zeta, order):
     # the two modes of x'' + 2ζω x' + ω² x = 0 decay as exp(λ dt), λ = ω(−ζ ± √(ζ² − 1))
-    errors = []
+    errors, rates = [], []
     for h in (0.02, 0.01):
         lam = h * (-zeta + np.sqrt(complex(zeta * zeta - 1.0))) * np.array([1.0, 1.0])
         lam[1] = h * (-zeta - np.sqrt(complex(zeta * zeta - 1.0)))
         exact = np.exp(lam)
+        rates.append(np.abs(lam).max())
         eig = np.linalg.eigvals(step_matrix(integrator, h * h, 2 * zeta * h))
         errors.append(max(np.min(np.abs(eig - x)) for x in exact))
     # local error O(h^{order+1}): halving h divides it by about 2^{order+1}
-    assert errors[0] < 2e-2 ** order
+    assert errors[0] < (4 * rates[0]) ** (order + 1)
     assert errors[0] / errors[1] > 2 ** (order + 1) * 0.6
 
 
