@@ -91,3 +91,72 @@ def test_simulate_starts_from_a_csv_state_or_continues_a_run(tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y\n0,0\n")
     assert main(["simulate", "--initial", str(bad), "--out", str(tmp_path / "x.h5")]) == 2
+
+
+def test_a_soft_scene_runs_even_where_e_cannot_be_computed(tmp_path, capsys):
+    # Y = 1: an impact at 0.1 m/s would overlap 9 mm, beyond what the model
+    # allows, so there is no e to print; the run itself is valid and must start
+    scene = tmp_path / "soft.toml"
+    Scene().replace(**{"contact.youngs": 1.0, "effects.gravity": False, "effects.drive": False,
+                       "effects.roughness": False, "effects.rolling": False,
+                       "run.n": 3}).save(scene)
+    out = tmp_path / "soft.h5"
+    assert main(["simulate", "--config", str(scene), "--relax", "0", "--record", "0.04",
+                 "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "scene: N = 3" in printed and "e = " not in printed
+    assert out.exists()
+
+
+def _killed_run(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    from pathlib import Path
+
+    path = tmp_path / "killed.h5"
+    code = textwrap.dedent(f"""
+        import os, signal, numpy as np
+        from sim.trajectory import TrajectoryWriter
+        w = TrajectoryWriter({str(path)!r}, 2, scene_toml="", version="v", chunk_samples=2)
+        for i in range(5):
+            pos = np.array([[0.01 + 0.001 * i, 0.0, 0.005], [-0.01, 0.0, 0.005]])
+            w.append(0.02 * i, pos, 0 * pos, 0 * pos, 0.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    proc = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1],
+                          capture_output=True, timeout=60)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.decode()
+    return Path(str(path) + ".partial")
+
+
+def test_render_reads_the_partial_a_killed_run_leaves(tmp_path, capsys):
+    partial = _killed_run(tmp_path)
+    frames = tmp_path / "frames"
+    assert main(["render", str(partial), "--out", str(frames), "--tracer", "0"]) == 0
+    assert "rendered 4 frames" in capsys.readouterr().out     # two flushed blocks of 2
+    assert len(list(frames.glob("*.png"))) == 4
+
+
+def test_a_truncated_trajectory_as_initial_state_fails_at_once(tmp_path, capsys):
+    whole = tmp_path / "whole.h5"
+    from sim.trajectory import TrajectoryWriter
+
+    with TrajectoryWriter(whole, 2, scene_toml="", version="v", chunk_samples=3) as w:
+        for i in range(10):
+            w.append(0.02 * i, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), 0.0)
+    cut = tmp_path / "cut.h5"
+    cut.write_bytes(whole.read_bytes()[:2048])
+    assert main(["simulate", "--initial", str(cut), "--out", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    assert "cut.h5" in err and "truncated" in err
+
+
+def test_simulate_refuses_an_overlapping_initial_state(tmp_path, capsys):
+    csv = tmp_path / "overlap.csv"
+    z = 0.005 - 25.4e-6
+    csv.write_text("x,y,z,vx,vy,vz,wx,wy,wz\n"
+                   f"0,0,{z},0,0,0,0,0,0\n0.0095,0,{z},0,0,0,0,0,0\n")
+    assert main(["simulate", "--initial", str(csv), "--out", str(tmp_path / "x.h5")]) == 2
+    assert "spheres 0 and 1 of the initial state overlap by 500 µm" in capsys.readouterr().err
