@@ -49,14 +49,16 @@ every step and the contact creates energy (e > 1, or a wrong e). The
 critical ω dt of each integrator against ζ (:func:`critical_omega_dt`):
 
     ζ          0      0.1    0.3    0.5    1      2      5      10
-    Verlet     2.00   1.81   1.49   1.24   0.83   0.47   0.198  0.100
-    Gear6      0.313  0.499  0.247  0.157  0.081  0.041  0.0171 0.0091
+    Verlet     2.000  1.810  1.488  1.236  0.828  0.472  0.198  0.0998
+    Gear6      0.313  0.499  0.246  0.157  0.0808 0.0407 0.0163 0.00817
 
 For ζ → 0 Verlet's is the classic ω dt < 2; for large ζ both become a bound
-on the damping alone, b = c dt/μ = 2 ζ ω dt < 2.0 (Verlet: the damping
-force is a forward-Euler step of the half-step velocity) and < 0.18 (Gear6:
-the corrector amplifies a fast velocity-dependent force). So Gear6, the
-paper's integrator, is ten times more sensitive to a large γ_n. The bound
+on the damping alone, b = c dt/μ = 2 ζ ω dt < 2 (Verlet, in closed form:
+the half-step velocity of the damping force shrinks by 1 − b per step) and
+< 0.163 (Gear6: the corrector amplifies a fast velocity-dependent force).
+So Gear6, the paper's integrator, is twelve times more sensitive to a large
+γ_n. (Verlet's damping is also only first order, from the dt/2 lag of the
+velocity the force sees; Gear6's is fifth.) The bound
 of a scene, :func:`stable_dt`, is the largest dt for which every overlap
 0 < ξ ≤ ξ_m(v_ref) is stable (ρ is not monotone in ζ, so the whole ray is
 scanned, not its end alone).
@@ -71,12 +73,15 @@ sphere–sphere), largest dt (s) allowed (``python -m sim.stability`` prints
 them):
 
     γ_n      resolution t_m/10    stable Gear6    stable Verlet
-    30       7.1e-05              1.5e-04         6.6e-04
-    300      3.0e-05              2.4e-05         3.0e-04
-    1000     1.4e-05              1.1e-05         1.4e-04
+    0        8.57e-05             1.33e-04        8.50e-04
+    30       7.85e-05             1.40e-04        7.21e-04
+    300      5.31e-05             2.53e-05        2.90e-04
+    1000     3.58e-05             1.09e-05        1.32e-04
 
-(see docs/STABILITY.md for the measured restitution on both sides of each
-edge). The paper's dt = 5e-5 s is inside for γ_n = 30 only.
+so the largest dt is 7.85e-5 s for both at γ_n = 30, 2.53e-5 (Gear6) and
+5.31e-5 (Verlet) at 300, 1.09e-5 and 3.58e-5 at 1000. At the paper's
+dt = 5e-5 s the scene allows γ_n up to 120 (Gear6) and 369 (Verlet). See
+docs/STABILITY.md for the restitution measured on both sides of each edge.
 
 The friction treatments
 -----------------------
@@ -85,7 +90,7 @@ k = Σ 1/m + r_p² Σ 1/I is the slip a unit tangential impulse makes
 (3.5/m at a wall, 7/m between two spheres). As a force of the integrator
 (``shear_treatment = "explicit"``) this is the linear equation above with
 a = 0 and b = λ dt: stable for λ dt < 2 (Verlet; monotone only below 1) and
-λ dt < 0.18 (Gear6, translation alone), see :func:`explicit_shear_bound`. At
+λ dt < 0.163 (Gear6, translation alone), see :func:`explicit_shear_bound`. At
 the paper's dt, λ dt = 2.67 (wall) and 5.35 (pair): outside for both; this
 treatment is kept selectable as the documented demonstration of that
 stiffness (the Coulomb cap keeps it bounded), and the scene does not refuse

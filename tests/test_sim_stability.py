@@ -138,8 +138,8 @@ def test_scene_accepts_just_inside_and_refuses_just_outside(integrator, gamma_n,
     ("gear6", 30.0), ("gear6", 300.0), ("gear6", 1000.0), ("verlet", 300.0), ("verlet", 1000.0),
 ])
 def test_restitution_just_inside_the_bound_matches_an_independent_integration(integrator, gamma_n):
-    # measured at 0.97 × the bound (1 m/s): gear6 e = 0.5645, 0.0592, 0.0095;
-    # verlet 0.0556, 0.0085 against DOP853's 0.5620, 0.0584, 0.0094
+    # measured at 0.97 × the bound (1 m/s): gear6 e = 0.5654, 0.0598, 0.0096;
+    # verlet 0.0555, 0.0085 against DOP853's 0.5620, 0.0584, 0.0094
     e_ref = reference_restitution(1.0, gamma_n)
     dt = 0.97 * bound(integrator, gamma_n).dt_max
     e = impact(1.0, "sphere", scene_at(integrator, gamma_n, dt)).restitution
