@@ -8,6 +8,7 @@ same time step as a scene) so the number belongs to the code that runs.
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,6 +123,8 @@ def _impact_steps(scene: Scene, speed: float, reduced_mass: float) -> int:
     c = scene.contact
     duration = hertz_impact(reduced_mass, c.youngs, c.gamma_n, speed,
                             c.normal_force == "clipped").duration
+    if not math.isfinite(duration):      # so damped it does not separate within 1e4 t_c
+        return sys.maxsize
     return int(math.ceil((_START_GAP / speed + 2.0 * duration) / scene.run.dt)) + 100
 
 

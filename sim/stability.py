@@ -181,6 +181,10 @@ def spectral_radius(integrator: str, a, b) -> np.ndarray:
 
 def _first_unstable(rho_max, lo: float, hi: float, grid: int = 200) -> float:
     """The smallest x in (lo, hi] where rho_max(x) > 1 (first crossing, bisected); inf if none."""
+    for _ in range(200):           # start where it is stable (heavy damping: tiny steps)
+        if rho_max(lo) <= 1.0 + _RHO_TOLERANCE:
+            break
+        lo *= 0.25
     xs = np.geomspace(lo, hi, grid)
     prev = lo
     for x in xs:
@@ -224,16 +228,19 @@ class ContactProfile:
     max_overlap: float        # ξ_m (m)
     compression_time: float   # touch to largest overlap (s)
     duration: float           # touch to separation (s); inf if it never separates
-    restitution: float        # rebound speed / impact speed
+    restitution: float        # rebound speed / impact speed (both NaN if not integrated)
 
 
 @lru_cache(maxsize=4096)
 def hertz_impact(reduced_mass: float, youngs: float, gamma_n: float, speed: float,
-                 clip: bool = True) -> ContactProfile:
+                 clip: bool = True, separation: bool = True) -> ContactProfile:
     """Integrate μ ξ'' = −(Y ξ^{3/2} + γ_n √ξ ξ') from touch at ``speed`` (scipy DOP853).
 
     The time is scaled by the undamped duration, so that soft and stiff
-    contacts cost the same. ``clip``: the force never pulls.
+    contacts cost the same. ``clip``: the force never pulls. ``separation``:
+    also integrate on to the separation (duration, restitution; NaN if not:
+    the bounds need the compression only, and a heavily damped contact
+    creeps apart for a long time).
     """
     from scipy.integrate import solve_ivp
 
@@ -257,19 +264,25 @@ def hertz_impact(reduced_mass: float, youngs: float, gamma_n: float, speed: floa
     def separated(t, y):
         return y[0]
 
+    stopped.terminal = True
     stopped.direction = -1
     separated.terminal = True
     separated.direction = -1
-    # touching with ξ = 0 exactly is a fixed point of the event: start a hair in
-    sol = solve_ivp(rhs, (0.0, 1e4), [1e-12, 1.0], method="DOP853", rtol=1e-10, atol=1e-14,
-                    events=(stopped, separated), max_step=0.05)
+    # compression: touching with ξ = 0 exactly is a fixed point, start a hair in
+    sol = solve_ivp(rhs, (0.0, 1e3), [1e-12, 1.0], method="DOP853", rtol=1e-10, atol=1e-14,
+                    events=stopped, max_step=0.05)
     if len(sol.t_events[0]) == 0:
         raise RuntimeError(f"the damped contact at {speed} m/s did not stop (integration failed)")
     t_m = float(sol.t_events[0][0])
     x_m = float(sol.y_events[0][0][0])
-    if len(sol.t_events[1]):
-        duration = float(sol.t_events[1][0])
-        e = float(-sol.y_events[1][0][1])
+    if not separation:
+        return ContactProfile(x_m * scale_x, t_m * scale_t, math.nan, math.nan)
+    # restitution: a heavily damped contact creeps apart slowly and smoothly
+    sol = solve_ivp(rhs, (t_m, t_m + 1e4), [x_m, 0.0], method="DOP853", rtol=1e-10,
+                    atol=1e-14, events=separated, max_step=max(1.0, 10 * t_m))
+    if len(sol.t_events[0]):
+        duration = float(sol.t_events[0][0])
+        e = float(-sol.y_events[0][0][1])
     else:
         duration, e = math.inf, 0.0
     return ContactProfile(x_m * scale_x, t_m * scale_t, duration * scale_t, e)
@@ -301,13 +314,13 @@ def stable_dt(integrator: str, reduced_mass: float, youngs: float, gamma_n: floa
 
     # ω dt = 1e-4 … 10 at the largest overlap spans every case
     omega = math.sqrt(k_per_mu)
-    return _first_unstable(rho_max, 1e-4 / omega, 10.0 / omega)
+    return float(_first_unstable(rho_max, 1e-4 / omega, 10.0 / omega))
 
 
 def contact_dt_bound(integrator: str, reduced_mass: float, youngs: float, gamma_n: float,
                      speed: float) -> DtBound:
     """Both time-step bounds (s) of a head-on contact at ``speed`` (m/s)."""
-    profile = hertz_impact(reduced_mass, youngs, gamma_n, speed)
+    profile = hertz_impact(reduced_mass, youngs, gamma_n, speed, separation=False)
     return DtBound(
         resolution=profile.compression_time / MIN_STEPS_PER_COMPRESSION,
         stability=stable_dt(integrator, reduced_mass, youngs, gamma_n, profile.max_overlap),

@@ -1,7 +1,5 @@
 """Impact speeds at the edges: fast ones limited by the contact law, slow ones by a step budget."""
 
-import time
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -60,13 +58,17 @@ def test_the_fastest_impact_the_contact_law_allows():
         assert "Reduce run.dt" not in str(err)
 
 
-def test_a_speed_too_slow_to_end_is_refused_at_once():
+def test_a_speed_too_slow_to_end_is_refused_at_once(monkeypatch):
     scene = Scene()
     dt = scene.run.dt
-    start = time.perf_counter()
-    with pytest.raises(ValueError, match=r"speed = 1e-12 m/s: the impact would take .* steps"):
-        impact(1e-12)
-    assert time.perf_counter() - start < 5.0        # was minutes
+
+    def no_compute(*args, **kwargs):
+        raise AssertionError("an impact refused by its speed must not start a simulation")
+
+    with monkeypatch.context() as patch:             # refused before any compute (was minutes)
+        patch.setattr(restitution_module, "Simulation", no_compute)
+        with pytest.raises(ValueError, match=r"speed = 1e-12 m/s: the impact would take .* steps"):
+            impact(1e-12)
     # at the edge of the step budget: the approach over 1 µm dominates
     v_edge = 1e-6 / (MAX_IMPACT_STEPS * dt)
     mu = MASS / 2
@@ -106,3 +108,17 @@ def test_restitution_verb_keeps_the_speeds_that_work(capsys):
 def test_restitution_verb_refuses_nonsense_speeds(capsys, speed):
     assert main(["restitution", "--speed", speed]) == 2
     assert "--speed" in capsys.readouterr().err
+
+
+def test_an_overlap_past_the_contact_law_names_its_cause():
+    # 9 m/s into the wall: Hertz (μ = m) would reach 4.4 mm > 0.5 r_p
+    from sim import InstabilityError, Simulation, State
+
+    scene = restitution_module._impact_scene(Scene(), "wall", 1)   # the wall impact's kernel
+    state = State(np.array([[0.04, 0.0, 0.0]]), np.array([[9.0, 0.0, 0.0]]), np.zeros((1, 3)))
+    simulation = Simulation(scene, state)
+    with pytest.raises(InstabilityError) as info:
+        simulation.advance(2000)
+    message = str(info.value)
+    assert "speed limit" in message and "contact.youngs" in message
+    assert "Reduce run.dt or check" not in message

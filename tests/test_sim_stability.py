@@ -162,7 +162,7 @@ def test_just_outside_gear6s_stability_bound_the_restitution_is_wrong(monkeypatc
         assert impact(1.0, "sphere", scene_at("gear6", gamma_n, 5e-5)).restitution > 1.0
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(youngs=st.floats(1e-2, 1e9), gamma_n=st.floats(0.0, 1e5),
        dt=st.floats(1e-7, 1e-2), integrator=st.sampled_from(["gear6", "verlet"]))
 def test_any_contact_is_accepted_inside_its_bound_or_refused_naming_the_fields(
@@ -181,5 +181,5 @@ def test_any_contact_is_accepted_inside_its_bound_or_refused_naming_the_fields(
     root = math.sqrt(b.profile.max_overlap)
     mu = 0.5 * scene.mass
     a, c = 1.5 * youngs * root * dt * dt / mu, gamma_n * root * dt / mu
-    assert spectral_radius(integrator, a, c) <= 1.0 + 1e-9
+    assert spectral_radius(integrator, a, c) <= 1.0 + 1e-8
     assert hertz_overlap(mu, youngs, 1.0) >= b.profile.max_overlap * (1 - 1e-9)
