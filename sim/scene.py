@@ -35,6 +35,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import tomli_w
 
 from sim.stability import contact_dt_bound
@@ -319,7 +320,23 @@ class Scene:
     def _validate_dt(self) -> None:
         """Refuse a time step that does not resolve, or is unstable for, the damped contact."""
         c, run = self.contact, self.run
-        bound = self.dt_bound(DT_REFERENCE_SPEED)
+        fields = (f"contact.youngs = {c.youngs!r}, contact.gamma_n = {c.gamma_n!r}, "
+                  f"material.density = {self.material.density!r}, geometry.sphere_radius = "
+                  f"{self.geometry.sphere_radius!r}, run.dt = {run.dt!r}")
+        mass = self.mass
+        if not (math.isfinite(mass) and mass > 1e-200):
+            raise SceneError(f"the sphere mass (4/3) π r_p³ ρ = {mass!r} kg from {fields} is not a "
+                             f"usable positive number: choose values the model can integrate")
+        try:
+            with np.errstate(all="ignore"):
+                bound = self.dt_bound(DT_REFERENCE_SPEED)
+            if not (bound.dt_max > 0 and math.isfinite(bound.profile.max_overlap)
+                    and bound.profile.max_overlap > 0):
+                raise ArithmeticError(f"bound {bound}")
+        except (ArithmeticError, RuntimeError, ValueError, np.linalg.LinAlgError) as err:
+            raise SceneError(f"cannot derive the time-step bound of the contact for {fields} "
+                             f"({type(err).__name__}: {err}): values this extreme are outside "
+                             f"what the model can integrate") from None
         prof = bound.profile
         root = math.sqrt(prof.max_overlap)
         k, damping = 1.5 * c.youngs * root, c.gamma_n * root

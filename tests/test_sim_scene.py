@@ -69,3 +69,27 @@ def test_verlet_allows_a_shorter_slip_response_time():
 def test_roughness_needs_a_bottom():
     with pytest.raises(SceneError, match="effects.bottom = 'none'"):
         Scene().replace(**{"effects.bottom": "none"})
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                       st.floats(1e-12, 1e12), st.sampled_from([0.0, -1.0, 1e-300, 1e300]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(
+    st.sampled_from(["geometry.sphere_radius", "geometry.dish_radius", "material.density",
+                     "contact.youngs", "contact.gamma_n", "run.dt", "drive.gravity",
+                     "drive.amplitude", "drive.frequency", "contact.roughness"]),
+    _ANY_FLOAT, min_size=1, max_size=4))
+def test_any_field_values_build_a_scene_or_are_refused_naming_a_field(fields):
+    try:
+        scene = Scene().replace(**fields, **{"run.relax": 0.0, "run.record": 0.0,
+                                             "run.sample_interval": fields.get("run.dt", 5e-5)})
+    except SceneError as err:
+        assert any(name in str(err) for name in ("geometry.", "material.", "contact.", "run.",
+                                                 "drive.", "effects."))
+        return
+    assert scene.run.dt <= scene.max_dt()
