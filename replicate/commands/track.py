@@ -46,6 +46,11 @@ def run(args) -> int:
     import json
     import warnings
 
+    from replicate.outputs import check_output_file
+
+    for path in (args.out, f"{args.out}.calibration.json"):
+        check_output_file(path, "--out")
+
     import vision
     from vision.io import BitDepthWarning, TruncatedVideoWarning
 
