@@ -21,7 +21,8 @@ y1, y2. A dark run that reaches the end of the interior is closed there.
     level on the lattice (not a fixed 100, which is wrong for another
     camera's exposure), bright gaps shorter than 0.4 diameters inside a run
     are bridged (the highlight), and a run must be 0.25 .. 1.3 diameters
-    long to be the tracer (dust specks are a few px).
+    long to be the tracer (dust specks are a few px; a run the dish's
+    interior limit closes, 3 px).
     All lines are scanned: tracer-sized runs that lie more than a diameter
     from the chosen one mean two dark blobs, and the frame is reported
     ambiguous rather than resolved by scan order.
@@ -92,7 +93,8 @@ def _scan_axis(frame, axis, lines, cx, cy, m11, m12, m22, threshold, literal, ro
             # the run is [start, end] in scan order; x2 one past it (literal) or its end
             length = end - start + 1
             if robust:
-                ok = min_len <= length <= max_len
+                # a run the wall closes is cut short: any length but a speck's
+                ok = (min_len if s < n else 3.0) <= length <= max_len
             else:
                 ok = length <= max_len
             if ok:
