@@ -103,7 +103,9 @@ def test_float_tiffs_keep_one_scale(tmp_path):
     for k, f in enumerate(frames):
         cv2.imwrite(str(tmp_path / f"f{k}.tif"), f)
     seq = open_frames(tmp_path)
-    a, b = seq.get_frame(0), seq.get_frame(1)
+    a = seq.get_frame(0)
+    with pytest.warns(BitDepthWarning, match="clipped"):
+        b = seq.get_frame(1)
     ref = next(render_frames(pos[1:], 0, CAM))
     assert a.dtype == np.uint8 and b[5, 5] == 255
     np.testing.assert_array_equal(np.delete(b.ravel(), 5 * 256 + 5),
