@@ -638,7 +638,19 @@ def c10_claim(pv: dict, normal_force: str, restitution: dict) -> Claim:
                  AGREES if ok else DISAGREES, found, "none (a deterministic integration)")
 
 
+def _by_reading(scene, restitution: dict) -> dict:
+    """The sweep's record (``e``, ``e_other``, optionally ``normal_force`` and
+    ``other_normal_force``, :func:`replicate.sweep.load_restitution`) as {reading: e}."""
+    if "e" not in restitution:
+        return dict(restitution)
+    law = restitution.get("normal_force", scene.contact.normal_force)
+    other = restitution.get("other_normal_force", "literal" if law == "clipped" else "clipped")
+    return {law: float(restitution["e"]), other: float(restitution.get("e_other", math.nan))}
+
+
 def _c10(scene, pv, restitution=None):
+    if restitution is not None:
+        restitution = _by_reading(scene, restitution)
     if restitution is None:
         from sim.restitution import restitution as e_of
 
@@ -684,8 +696,9 @@ def check_claims(table: pd.DataFrame, scene, paper_values: dict | None = None, *
     paper_values : dict, optional
         Default: the packaged ``paper_values.toml``.
     restitution : dict, optional
-        ``{"clipped": e, "literal": e}`` at 0.1 m/s if the sweep computed them
-        (:func:`c10_claim`); otherwise C10 integrates them here.
+        The sweep's C10 impacts (:func:`replicate.sweep.load_restitution`: ``e``,
+        ``e_other``) or ``{"clipped": e, "literal": e}``, at the paper's speed;
+        None integrates them here.
     """
     pv = paper_values or load_paper_values()
     df = table.sort_values("N").reset_index(drop=True) if len(table) else table

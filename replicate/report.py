@@ -312,7 +312,7 @@ def write_report(out, spec, outcome=None, *, paper_values=None, restitution=None
     matplotlib.use("Agg", force=False)
 
     from replicate.claims import aggregate, check_claims, claims_table, load_paper_values
-    from replicate.sweep import COST_COLUMNS, load_results, write_atomic
+    from replicate.sweep import COST_COLUMNS, load_restitution, load_results, write_atomic
 
     out = Path(out)
     rep = out / "report"
@@ -323,7 +323,8 @@ def write_report(out, spec, outcome=None, *, paper_values=None, restitution=None
     base = spec.base()
     pv = paper_values or load_paper_values()
     camera = spec.options.camera()
-    claims = check_claims(table, base, pv, restitution=restitution)
+    claims = check_claims(table, base, pv, restitution=restitution if restitution is not None
+                          else load_restitution(out, spec))
     ctab = claims_table(claims)
 
     cost_cols = ["N", "seed", "n_steps", "wall_sim_s", "us_per_step", "frames_tracked",

@@ -30,7 +30,7 @@ def test_toml_round_trip_and_digest(tmp_path):
     ({"geometry.dish_radius": 0.0}, r"geometry.dish_radius = 0.0: must be"),
     ({"run.n": 0}, r"run.n = 0: must be an integer >= 1"),
     ({"run.n": 79}, r"run.n = 79 .* allowed 1 … 78"),
-    ({"run.dt": 1e-3}, r"run.dt = 0.001 s is too large .* dt must be <= .*7.8\de-05 s"),
+    ({"run.dt": 1e-3}, r"run.dt = 0.001 s is too large .* dt <= 7.8\de-05 s \(allowed maximum\)"),
     ({"run.sample_interval": 0.02001}, r"run.sample_interval = 0.02001 s is not a multiple of run.dt"),
     ({"run.record": 0.03}, r"run.record = 0.03 s is not a multiple of run.sample_interval"),
     ({"run.integrator": "rk4"}, r"run.integrator = 'rk4': must be one of 'gear6', 'verlet'"),
@@ -69,3 +69,27 @@ def test_verlet_allows_a_shorter_slip_response_time():
 def test_roughness_needs_a_bottom():
     with pytest.raises(SceneError, match="effects.bottom = 'none'"):
         Scene().replace(**{"effects.bottom": "none"})
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
+                       st.floats(1e-12, 1e12), st.sampled_from([0.0, -1.0, 1e-300, 1e300]))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(
+    st.sampled_from(["geometry.sphere_radius", "geometry.dish_radius", "material.density",
+                     "contact.youngs", "contact.gamma_n", "run.dt", "drive.gravity",
+                     "drive.amplitude", "drive.frequency", "contact.roughness"]),
+    _ANY_FLOAT, min_size=1, max_size=4))
+def test_any_field_values_build_a_scene_or_are_refused_naming_a_field(fields):
+    try:
+        scene = Scene().replace(**fields, **{"run.relax": 0.0, "run.record": 0.0,
+                                             "run.sample_interval": fields.get("run.dt", 5e-5)})
+    except SceneError as err:
+        assert any(name in str(err) for name in ("geometry.", "material.", "contact.", "run.",
+                                                 "drive.", "effects."))
+        return
+    assert scene.run.dt <= scene.max_dt()
