@@ -77,7 +77,7 @@ def test_scene_files_match_the_embedded_presets():
 def test_end_to_end_every_artefact(tiny_run):
     out, rc = tiny_run
     assert rc == 0
-    files = sorted((out / "results").glob("*.npz"))
+    files = sorted((out / "results").glob("N*.npz"))
     assert len(files) == 2
     rep = out / "report"
     html = (rep / "index.html").read_text()
@@ -126,10 +126,10 @@ def test_end_to_end_every_artefact(tiny_run):
 def test_rerun_reuses_and_changed_parameter_is_a_new_result(tiny_run, tmp_path):
     out, _ = tiny_run
     spec = tiny_spec()
-    before = {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.npz")}
+    before = {p: p.stat().st_mtime_ns for p in (out / "results").glob("N*.npz")}
     outcome = run_sweep(spec, out, jobs=1, progress=False, log=lambda m: None)
     assert len(outcome.reused) == 2 and not outcome.computed
-    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("*.npz")} == before
+    assert {p: p.stat().st_mtime_ns for p in (out / "results").glob("N*.npz")} == before
     changed = tiny_spec(**{"run.record": 1.2})
     keys_a = {p.key for t in plan(spec) for p in t}
     keys_b = {p.key for t in plan(changed) for p in t}
@@ -146,8 +146,9 @@ def test_corrupted_or_half_written_results_are_recomputed(tiny_run, tmp_path):
     src, _ = tiny_run
     out = tmp_path / "run"
     shutil.copytree(src / "results", out / "results")
+    shutil.copy2(src / ".sweep-key", out / ".sweep-key")   # the same folder key
     spec = tiny_spec()
-    files = sorted((out / "results").glob("*.npz"))
+    files = sorted((out / "results").glob("N*.npz"))
     half = files[0].read_bytes()
     files[0].write_bytes(half[: len(half) // 2])                 # half-written
     data = bytearray(files[1].read_bytes())
@@ -181,13 +182,13 @@ def test_resume_after_sigkill_matches_an_uninterrupted_run(tmp_path):
     try:
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline:
-            if list((killed / "results").glob("*.npz")) or proc.poll() is not None:
+            if list((killed / "results").glob("N*.npz")) or proc.poll() is not None:
                 break
             time.sleep(0.01)
         os.killpg(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
-    done = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (killed / "results").glob("*.npz")}
+    done = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in (killed / "results").glob("N*.npz")}
     assert 1 <= len(done) < 3, "the kill must land mid-way"
 
     spec = SweepSpec(Scene().replace(**{"run.relax": 2.0, "run.record": 3.0,
@@ -218,7 +219,8 @@ def test_a_failing_point_is_recorded_and_the_others_go_on(tmp_path, monkeypatch,
     monkeypatch.setattr(pipeline, "run_point", flaky)
     rc = main(["run", "--n", "2,3", "--jobs", "1", "--out", str(tmp_path), "--no-report"] + TINY)
     assert rc == 1
-    assert "N003" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "N003" in captured.out and "FAILED: N003" in captured.err
     assert len(list((tmp_path / "results").glob("N002-*.npz"))) == 1
     err = list((tmp_path / "results").glob("N003-*.error.json"))
     assert len(err) == 1 and "boom at N = 3" in err[0].read_text()
@@ -255,3 +257,84 @@ def test_chain_protocol_carries_the_state(tmp_path):
     # the independent N = 3 starts from a fresh packing: a different key, a different run
     indep = {p.key for t in plan(tiny_spec(ns=(2, 3))) for p in t}
     assert tasks[0][1].key not in indep and tasks[0][0].key not in indep
+
+
+def test_c10_impacts_are_a_sweep_item_the_report_reads(tiny_run, monkeypatch):
+    from replicate.claims import check_claims
+    from replicate.sweep import load_restitution
+    from sim.restitution import restitution
+
+    out, _ = tiny_run
+    spec = tiny_spec()
+    got = load_restitution(out, spec)
+    base = spec.base()
+    assert got["speed_m_s"] == 0.1 and got["normal_force"] == base.contact.normal_force
+    assert got["e"] == restitution(0.1, scene=base)
+    other = base.replace(**{"contact.normal_force": got["other_normal_force"]})
+    assert got["e_other"] == restitution(0.1, scene=other)
+    item = next((out / "results").glob("restitution-*.npz"))
+    mtime = item.stat().st_mtime_ns
+    assert run_sweep(spec, out, jobs=1, progress=False, log=lambda m: None).restitution == "reused"
+    assert item.stat().st_mtime_ns == mtime
+    # the claim takes the sweep's numbers and runs no impact of its own
+    import sim.restitution
+
+    monkeypatch.setattr(sim.restitution, "restitution", lambda *a, **k: 1 / 0)
+    empty = pd.DataFrame()
+    c10 = check_claims(empty, base, restitution={"e": 0.675, "e_other": 0.5})[-1]
+    assert c10.id == "C10" and c10.verdict == "agrees" and c10.measured == 0.675
+    assert check_claims(empty, base, restitution={"e": 0.60, "e_other": 0.5})[-1].verdict \
+        == "does not agree"
+    # a folder without the item (or without its key) has nothing to give
+    assert load_restitution(out / "nowhere", spec) is None
+
+
+def test_chain_waits_two_minutes_before_recording_by_default():
+    from replicate.cli import build_parser
+    from replicate.commands.run import build_spec
+
+    def relax(*argv):
+        return build_spec(build_parser().parse_args(["run", "--n", "2,3", *argv])).base().run.relax
+
+    # the paper, Sec. II A: "We wait 2 min between each run"
+    assert relax("--protocol", "chain") == 120.0
+    assert relax("--protocol", "chain", "--relax", "5") == 5.0
+    assert relax() == QUICK["relax"] and relax("--full") == FULL["relax"]
+
+
+def test_the_camera_takes_the_scene_and_the_histograms_its_grid():
+    import analysis
+    from replicate.pipeline import camera_grid
+
+    wide = Scene().replace(**{"geometry.dish_radius": 0.06, "run.sample_interval": 0.04,
+                              "run.record": 0.4})
+    cam = PipelineOptions().camera(wide)
+    assert (cam.dish_radius_mm, cam.sphere_radius_mm, cam.frame_interval_s) == (60.0, 5.0, 0.04)
+    # the paper's frame: 256 x 256 px, the 100 mm dish on 214 px; +10 mm in x is 21.4 px right
+    grid = camera_grid(PipelineOptions().camera())
+    h = analysis.position_histogram(np.array([[0.010, 0.0, 0.0]]), **grid)
+    row, col = np.argwhere(h.counts)[0]
+    assert h.counts.shape == (256, 256) and (row, col) == (128, 149)   # 127.5 + 21.4 → 149
+
+
+def test_a_forged_result_with_a_recomputed_checksum_is_recomputed(tiny_run, tmp_path):
+    # the case: edit a result and recompute its SHA-256; without the folder's key
+    # the keyed checksum cannot follow, so the sweep refuses the file and recomputes it
+    import shutil
+
+    from replicate.sweep import encode_point
+
+    src, _ = tiny_run
+    out = tmp_path / "run"
+    shutil.copytree(src / "results", out / "results")
+    shutil.copy2(src / ".sweep-key", out / ".sweep-key")
+    spec = tiny_spec()
+    point = next(p for t in plan(spec) for p in t if p.n == 2)
+    meta, arrays = decode_point(point.path(out).read_bytes())
+    meta["record"]["fcc"] = 1.5
+    point.path(out).write_bytes(encode_point(point, meta["record"], arrays, spec.options))
+    logs = []
+    outcome = run_sweep(spec, out, jobs=1, progress=False, log=logs.append)
+    assert outcome.corrupt == [point.name] and outcome.computed == [point.name]
+    assert any("not signed" in m for m in logs)
+    same_results(src, out, spec)

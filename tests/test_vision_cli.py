@@ -50,7 +50,7 @@ def test_render_then_track(tmp_path, run_file, capsys):
     text = capsys.readouterr().out
     assert "calibration: dish centre" in text
     df, gt = pd.read_csv(out), pd.read_csv(truth)
-    assert list(df.columns) == ["frame", "x", "y", "t_s", "x_mm", "y_mm", "found"]
+    assert list(df.columns) == ["frame", "x", "y", "t_s", "x_mm", "y_mm", "found", "ambiguous"]
     assert df["found"].all() and len(df) == 25
     # MJPG + blur + noise: measured max 0.033 mm (0.07 px); bound 0.15 mm (0.3 px).
     assert np.abs(df["x_mm"] - pos[:, 1, 0] * 1000).max() < 0.15
@@ -65,10 +65,18 @@ def test_track_missing_file_names_it(tmp_path):
         args.func(args)
 
 
-def test_bench_track_cli(tmp_path, capsys):
+def test_bench_track_cli(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
     args = parse(bench_track, ["track", "--frames", "4", "--white", "2", "--repeat", "1",
                                "--detectors", "paper,improved", "--effects", "clean",
-                               "--plot", str(tmp_path / "p.png")])
+                               "--corpus-frames", "0"])
     assert args.func(args) == 0
     out = capsys.readouterr().out
-    assert "improved" in out and "render cost" in out and (tmp_path / "p.png").exists()
+    assert "improved" in out and "render cost" in out
+    assert list(tmp_path.iterdir()) == []  # nothing written unasked (issue 10 item 9)
+    args = parse(bench_track, ["track", "--frames", "4", "--white", "2", "--repeat", "1",
+                               "--detectors", "improved", "--effects", "clean",
+                               "--corpus-frames", "0", "--out", str(tmp_path / "b")])
+    assert args.func(args) == 0
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["bench_track.csv",
+                                                                  "bench_track.png"]
