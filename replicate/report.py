@@ -264,6 +264,10 @@ def write_report(out, spec, outcome=None, *, paper_values=None) -> Path:
                         f"({len(outcome.computed)} computed, {len(outcome.reused)} reused)"
                         if outcome else "") + ".</p>")
         parts.append(_html_table(cost))
+    from replicate.study.render import find_study, study_section_html
+    study = find_study(out)
+    if study is not None:  # the accuracy-vs-cost study (replicate bench study), if it exists
+        parts.append(study_section_html(study))
     parts.append("</body></html>")
     index = rep / "index.html"
     write_atomic(index, "\n".join(parts).encode())

@@ -60,6 +60,8 @@ def add_parser(subparsers):
                    help="independent runs per N (seeds 0..K-1 added to the scene's seed)")
     p.add_argument("--integrator", choices=["gear6", "verlet"], default=None)
     p.add_argument("--dt", type=float, default=None, metavar="S", help="time step (s)")
+    p.add_argument("--preset", default=None, choices=["fast"],
+                   help="named scene overrides (replicate/presets.py; docs/STUDY.md); flags win")
     p.add_argument("--scene", default=None, metavar="TOML",
                    help="base scene (default: the paper's parameters, sim.Scene())")
     p.add_argument("--protocol", choices=["independent", "chain"], default="independent",
@@ -101,6 +103,10 @@ def build_spec(args):
         "run.dt": float(args.dt if args.dt is not None else preset["dt"]),
     }
     base = base.replace(**changes)
+    if getattr(args, "preset", None):  # the preset's overrides, then the explicit flags again
+        from replicate.presets import apply_preset
+        explicit = {k: v for k, v in (("run.integrator", args.integrator), ("run.dt", args.dt)) if v}
+        base = apply_preset(base, args.preset).replace(**explicit)
     s0 = base.run.seed
     return SweepSpec(base.to_toml(), ns, tuple(s0 + k for k in range(args.seeds)),
                      PipelineOptions(detector=args.detector), args.protocol)

@@ -16,6 +16,8 @@ def add_parser(subparsers) -> None:
     parser.add_argument("--dt", type=float, help="time step (s)")
     parser.add_argument("--integrator", choices=("gear6", "verlet"))
     parser.add_argument("--seed", type=int)
+    parser.add_argument("--preset", choices=("fast",), help="named scene overrides "
+                        "(replicate/presets.py; docs/STUDY.md); the other flags win")
     parser.add_argument("--initial", metavar="FILE",
                         help="start from this state: a trajectory .h5 (its last sample, to "
                              "continue a run), or a .csv with x,y,z,vx,vy,vz,wx,wy,wz per sphere (SI)")
@@ -31,6 +33,9 @@ def scene_from_args(args, initial=None):
     from sim import Scene
 
     scene = Scene.load(args.config) if args.config else Scene()
+    if getattr(args, "preset", None):
+        from replicate.presets import apply_preset
+        scene = apply_preset(scene, args.preset)
     if initial is not None:
         if args.n is not None and args.n != initial.n:
             raise ValueError(f"--n = {args.n} but the initial state {args.initial} has {initial.n} spheres")

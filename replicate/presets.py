@@ -1,0 +1,30 @@
+"""Named scene presets for ``replicate run`` and ``replicate simulate`` (``--preset NAME``).
+
+A preset is a small dict of scene overrides (``"section.key": value``), applied
+to the base scene before any explicit flag, so ``--dt`` or ``--integrator``
+still win. None is the default: without ``--preset`` a run uses the paper's
+settings (Gear6, dt = 5e-5 s).
+
+``fast``: the cheapest setting that ``replicate bench study`` (docs/STUDY.md,
+part 1) found to reproduce f_cc and E_kin of a resolved reference within 2
+standard errors at N = 10, 45 and 70: Verlet, impulse friction, the largest
+time step the scene accepts that divides the 20 ms sampling interval
+(0.02 s / 257 = 77.8 µs; the contact at 1 m/s in 20 steps). Its restitution
+coefficient at 0.1 m/s differs from the DOP853 value by less than 1e-3
+(the study's table).
+"""
+from __future__ import annotations
+
+PRESETS: dict[str, dict] = {
+    "fast": {"run.integrator": "verlet", "contact.shear_treatment": "impulse",
+             "run.dt": 0.02 / 257},
+}
+
+
+def apply_preset(scene, name: str | None):
+    """``scene`` with the preset's overrides (unchanged for None); error names the allowed ones."""
+    if name is None:
+        return scene
+    if name not in PRESETS:
+        raise ValueError(f"--preset = {name!r}: must be one of {', '.join(sorted(PRESETS))}")
+    return scene.replace(**PRESETS[name])
