@@ -71,6 +71,9 @@ def pareto(s: dict, cfg, stamp: dict):
             ys.append(max(y, 1e-16))
         _front(ax, xs, ys)
         ax.set_xscale("log")
+        from matplotlib.ticker import NullFormatter
+
+        ax.xaxis.set_minor_formatter(NullFormatter())
         if what != "z":
             ax.set_yscale("log")
         else:

@@ -152,15 +152,32 @@ def _gear6_sentence(s) -> str:
     v = t[t.integrator == "verlet"].set_index("dt")
     common = g.index.intersection(v.index)
     better = int((g.loc[common, "err_1"].abs() < v.loc[common, "err_1"].abs()).sum())
-    buys = "buys nothing" if o.get("gear6", 0) < 3 and better <= len(common) / 2 else (
-        "buys little" if o.get("gear6", 0) < 3 else "pays")
-    return (f"Gear6's sixth order {buys} on this non-smooth contact force: the restitution error "
-            f"against dt has an observed slope of {o.get('gear6', math.nan):.1f} for Gear6 and "
-            f"{o.get('verlet', math.nan):.1f} for Verlet at 1 m/s ({o1.get('gear6', math.nan):.1f} "
-            f"and {o1.get('verlet', math.nan):.1f} at 0.1 m/s; a smooth force would give about 6 "
-            f"and 2), and Gear6 has the smaller error at {better} of {len(common)} time steps at "
-            f"1 m/s (figure 'order'). A contact starts and ends between steps, where ξ^(3/2) and "
-            f"√ξ are not smooth, which limits the order any predictor–corrector can reach.")
+    paper = [dt for dt in common if dt >= 5e-5 * (1 - 1e-9)]
+    better_paper = int((g.loc[paper, "err_1"].abs() < v.loc[paper, "err_1"].abs()).sum())
+    buys = "buys nothing" if better_paper <= len(paper) / 2 else "pays"
+    e = s["energy"]
+    drift = ""
+    if len(e):
+        ge = e[e.integrator == "gear6"].set_index("dt").drift_max
+        ve = e[e.integrator == "verlet"].set_index("dt").drift_max
+        both = ge.index.intersection(ve.index)
+        wins = int((ge[both] < ve[both]).sum())
+        drift = (f" On energy conservation it does {'better' if wins > len(both) / 2 else 'no better'}: "
+                 f"the drift of the dissipation-free run is smaller with Gear6 at {wins} of "
+                 f"{len(both)} time steps ({ge.get(5e-5, math.nan):.2g} against "
+                 f"{ve.get(5e-5, math.nan):.2g} at the paper's dt); what either does to the "
+                 f"swirled-dish observables is in the table of cases above.")
+    at = g.loc[paper[0]] if paper else None
+    return (f"Gear6's sixth order {buys} on this non-smooth contact force at the paper's dt and "
+            f"above: Gear6 has the smaller restitution error at 1 m/s at {better_paper} of "
+            f"{len(paper)} time steps ≥ 5e-5 s (at 5e-5 s: {at.err_1:+.1e} against "
+            f"{v.loc[paper[0]].err_1:+.1e} for Verlet) and at {better} of {len(common)} overall. "
+            f"Its error grows with dt with a fitted slope of {o.get('gear6', math.nan):.1f} at 1 m/s "
+            f"({o1.get('gear6', math.nan):.1f} at 0.1 m/s), not 6; Verlet's is not a power law at "
+            f"all (slope {o.get('verlet', math.nan):.1f}, the sign changes) and stays below "
+            f"{v.err_1.abs().max():.1e} at every dt (figure 'order'). A contact starts and ends "
+            f"between steps, where ξ^(3/2) and √ξ are not smooth, which caps the order any "
+            f"predictor–corrector reaches." + drift) if at is not None else ""
 
 
 def _camera_sentence(s) -> str:

@@ -118,6 +118,11 @@ def obs_table(df: pd.DataFrame, cfg: StudyConfig) -> pd.DataFrame:
             (r[q] - ref.loc[r.n, q]) / math.hypot(r[f"{q}_se"], ref.loc[r.n, f"{q}_se"])
             if r.n in ref.index and r.case != ref_case else (0.0 if r.case == ref_case else math.nan)
             for _, r in t.iterrows()]
+    for q in ("fcc", "ekin"):
+        # what the comparison can resolve (2 combined SE) in units of a paper-length run's error
+        t[f"{q}_resolution"] = [
+            2 * math.hypot(r[f"{q}_se"], ref.loc[r.n, f"{q}_se"]) / ref.loc[r.n, f"{q}_paper_err"]
+            if r.n in ref.index else math.nan for _, r in t.iterrows()]
     t["reference"] = t.case == ref_case
     return t
 
@@ -140,6 +145,8 @@ def case_table(obs: pd.DataFrame, cost: pd.DataFrame, cfg: StudyConfig) -> pd.Da
                          all_ran=bool((g.failed == 0).all()),
                          passes=bool((g.failed == 0).all() and np.isfinite(zs).all()
                                      and (zs < Z_PASS).all()),
+                         resolution=float(np.nanmedian(g[["fcc_resolution", "ekin_resolution"]]
+                                                       .to_numpy(float))),
                          us_per_sim_s=float(c.us_per_sim_s.iloc[0]) if len(c) else math.nan,
                          us_per_sim_s_sd=float(c.us_per_sim_s_sd.iloc[0]) if len(c) else math.nan,
                          status=g.status[g.status != "ok"].iloc[0] if (g.status != "ok").any()
@@ -248,17 +255,24 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
     if len(paper):
         p = paper.iloc[0]
         ratio = p.us_per_sim_s / best.us_per_sim_s
-        paper_note = (f"{ratio:.2f}× cheaper than the paper's own settings (Gear6 at dt = 5e-5 s, "
+        ratio_sd = ratio * math.hypot(p.us_per_sim_s_sd / p.us_per_sim_s,
+                                      best.us_per_sim_s_sd / best.us_per_sim_s)
+        paper_note = (f"{ratio:.2f} ± {ratio_sd:.2f} times cheaper than the paper's own settings "
+                      f"(Gear6 at dt = 5e-5 s, "
                       f"{p.us_per_sim_s / 1e6:.3g} s per simulated second; "
                       f"{'which also agree' if p.passes else 'which do not agree'}, "
                       f"worst |z| = {p.max_abs_z:.1f})")
     else:
         ratio, paper_note = math.nan, "(the paper's settings were not run)"
     sentence = (f"{best.integrator.capitalize()} with the {best.treatment} friction treatment at "
-                f"dt = {best['dt']:.3g} s reaches the reference's f_cc and E_kin within their "
-                f"statistical error at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
+                f"dt = {best['dt']:.3g} s reaches the reference's f_cc and E_kin within 2 combined "
+                f"standard errors at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
                 f"cost, {best.us_per_sim_s / 1e6:.3g} ± {best.us_per_sim_s_sd / 1e6:.2g} s of wall "
                 f"time per simulated second at N = {max(cfg.obs_ns)}: {paper_note}.")
+    res = float(np.nanmedian(cases.resolution))
+    sentence += (f" The comparison resolves differences of 2 combined standard errors, about "
+                 f"{res:.1f}× the statistical error of one paper-length (100 s) run: a setting that "
+                 f"passes is consistent with the reference at that resolution, not proven equal.")
     return dict(sentence=sentence, best=best.to_dict(), ratio=ratio)
 
 
