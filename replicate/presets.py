@@ -9,15 +9,18 @@ settings (Gear6, dt = 5e-5 s).
 part 1) found to reproduce f_cc and E_kin of a resolved reference within 2
 standard errors at N = 10, 45 and 70: Verlet, impulse friction, the largest
 time step the scene accepts that divides the 20 ms sampling interval
-(0.02 s / 257 = 77.8 µs; the contact at 1 m/s in 20 steps). Its restitution
-coefficient at 0.1 m/s differs from the DOP853 value by less than 1e-3
-(the study's table).
+(0.02 s / 256 = 78.1 µs; the scene's limit is the contact at 1 m/s in 20
+steps, 78.4 µs). Measured (docs/STUDY.md): 1.7 ± 0.2 times cheaper than the
+paper's Gear6 at 5e-5 s at N = 70; its restitution coefficient differs from
+a DOP853 integration of the contact law by 9e-4 at 1 m/s and 1e-5 at 0.1 m/s.
+The study's comparison resolves about 7 statistical errors of one 100 s
+run, not one: a preset for surveys and quick looks, not for final numbers.
 """
 from __future__ import annotations
 
 PRESETS: dict[str, dict] = {
     "fast": {"run.integrator": "verlet", "contact.shear_treatment": "impulse",
-             "run.dt": 0.02 / 257},
+             "run.dt": 0.02 / 256},
 }
 
 

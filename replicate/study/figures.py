@@ -40,7 +40,7 @@ def pareto(s: dict, cfg, stamp: dict):
     fig = Figure(figsize=(8.5, 6.2))
     axes = fig.subplots(2, 2).ravel()
     panels = [("restitution error at 0.1 m/s", "err_0p1"), ("restitution error at 1 m/s", "err_1"),
-              ("energy drift (dissipation-free)", "drift"), ("worst |z| of f_cc, E_kin vs reference", "z")]
+              ("energy drift (dissipation-free)", "drift"), ("worst |z| of f_cc, E_kin vs reference (dashed: pass)", "z")]
     for ax, (title, what) in zip(axes, panels):
         xs, ys = [], []
         for _, r in c.iterrows():
@@ -77,7 +77,9 @@ def pareto(s: dict, cfg, stamp: dict):
         if what != "z":
             ax.set_yscale("log")
         else:
-            ax.axhline(2.0, color="r", lw=0.7, ls="--")
+            from replicate.study.summary import z_pass
+
+            ax.axhline(z_pass(cfg), color="r", lw=0.7, ls="--")
         ax.set_title(title, fontsize=9)
         ax.set_xlabel(f"wall µs per simulated second, N = {n_cost}", fontsize=8)
         ax.tick_params(labelsize=7)

@@ -185,13 +185,31 @@ def _camera_sentence(s) -> str:
     if not len(e):
         return ""
     n = e.n.max()
-    d = e[e.n == n].groupby("detector").agg(ekin=("ekin_rel_err", lambda x: np.nanmax(np.abs(x))),
-                                            fcc=("fcc_err", lambda x: np.nanmax(np.abs(x))),
-                                            us=("track_us_per_frame", "median"))
-    parts = [f"{k}: E_kin off by up to {100 * r.ekin:.2g} %, f_cc by up to {r.fcc:.2g} Hz, "
-             f"{r.us:.3g} µs per frame" for k, r in d.sort_values("us").iterrows()]
-    return (f"On the camera side (N = {n}, worst over the image effects, track against the true "
-            f"path): " + "; ".join(parts) + ".")
+    d = e[e.n == n]
+    parts = []
+    for det, g in sorted(d.groupby("detector"), key=lambda kv: kv[1].track_us_per_frame.median()):
+        base = g[g.effect == "blur"] if (g.effect == "blur").any() else g.iloc[:1]
+        worst = g.loc[g.ekin_rel_err.abs().idxmax()]
+        parts.append(f"{det} {100 * base.ekin_rel_err.iloc[0]:+.2g} % "
+                     f"({worst.effect}: {100 * worst.ekin_rel_err:+.2g} %) at "
+                     f"{g.track_us_per_frame.median():.3g} µs per frame")
+    return (f"On the camera side the tracker's error reaches the experiment's E_kin as "
+            f"(N = {n}, E_kin from the track against the true path, with the paper's motion blur; "
+            f"in brackets the worst image effect): " + "; ".join(parts) + ".")
+
+
+def _render_note(s) -> str:
+    c = s["camera"]
+    if not len(c):
+        return ""
+    r = c.drop_duplicates("effect").set_index("effect").render_us_per_frame
+    pm = s.get("protocol_meta") or {}
+    share = (f"The camera side and the analysis are {pm['full_core_min'] - pm['full_sim_core_min']:.0f} "
+             f"of the {pm['full_core_min']:.0f} core-minutes: " if pm else "")
+    return (share + f"the synthetic camera renders a "
+            f"clean frame in {r.get('clean', math.nan):.0f} µs, with motion blur in "
+            f"{r.get('blur', math.nan):.0f} µs and with sensor noise in {r.get('noise', math.nan):.0f} µs "
+            f"(part 4), and the pipeline's camera has both.")
 
 
 def _effects_sentence(s) -> str:
@@ -304,7 +322,7 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
                       f"{cfg.protocol_relax:g} s, record {cfg.protocol_record:g} s) with a Dask "
                       f"LocalCluster: {checks}. The simulation part of the measured points took "
                       f"{pm['sim_model_ratio']:.2f}× the model's time (numba cache loading in each "
-                      f"fresh worker and the shared VM)."),
+                      f"fresh worker and the shared VM). {_render_note(s)}"),
                 ("img", "protocol", "Predicted against measured wall time."),
                 ("table", full.assign(predicted_min=[f"{v:.1f}" for v in full.predicted_min]))]
     return out

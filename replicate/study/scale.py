@@ -40,7 +40,7 @@ def lattice_positions(n: int, dish_radius: float, sphere_radius: float) -> np.nd
     """n centres of a triangular lattice spread evenly over the disc, no overlaps, (n, 2) m."""
     inner = dish_radius - sphere_radius * 1.05
     spacing = max(2.02 * sphere_radius, math.sqrt(2 * math.pi * inner**2 / (math.sqrt(3) * n)) * 0.97)
-    k = int(inner / spacing) + 2
+    k = int(inner / (spacing * math.sqrt(3) / 2)) + 2   # the rhombus must cover the disc
     i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1))
     x = spacing * (i + 0.5 * j)
     y = spacing * (math.sqrt(3) / 2) * j

@@ -4,7 +4,10 @@ Conventions: a timing is the median over repeats with the standard deviation
 over repeats beside it (``_sd``); an observable is the mean over seeds with
 the standard error of that mean (``_se``; seeds are independent runs). A
 case "reaches the observables" when, at every N, both f_cc and E_kin lie
-within 2 combined standard errors of the reference case (|z| < 2).
+within :func:`z_pass` combined standard errors of the reference case: the
+two-sided 5 % level with a Bonferroni correction for the 2 × (number of N)
+comparisons of one case (2.64 for three N), so that a case as accurate as
+the reference passes with 95 % probability rather than 0.95⁶ = 74 %.
 """
 from __future__ import annotations
 
@@ -17,8 +20,15 @@ from replicate.study.config import PAPER_DT, StudyConfig
 
 __all__ = ["summarise", "Z_PASS", "PAPER_CASE"]
 
-#: |z| below which a case agrees with the reference.
+#: |z| below which an effect is taken to change nothing (part 2).
 Z_PASS = 2.0
+
+
+def z_pass(cfg: StudyConfig) -> float:
+    """|z| threshold of one case: two-sided 5 %, Bonferroni over its 2 × len(obs_ns) tests."""
+    from scipy.stats import norm
+
+    return float(norm.ppf(1.0 - 0.05 / (2 * 2 * len(cfg.obs_ns))))
 #: The paper's integrator and dt, with our default friction treatment.
 PAPER_CASE = ("gear6", "impulse", PAPER_DT)
 
@@ -121,7 +131,7 @@ def obs_table(df: pd.DataFrame, cfg: StudyConfig) -> pd.DataFrame:
     for q in ("fcc", "ekin"):
         # what the comparison can resolve (2 combined SE) in units of a paper-length run's error
         t[f"{q}_resolution"] = [
-            2 * math.hypot(r[f"{q}_se"], ref.loc[r.n, f"{q}_se"]) / ref.loc[r.n, f"{q}_paper_err"]
+            z_pass(cfg) * math.hypot(r[f"{q}_se"], ref.loc[r.n, f"{q}_se"]) / ref.loc[r.n, f"{q}_paper_err"]
             if r.n in ref.index else math.nan for _, r in t.iterrows()]
     t["reference"] = t.case == ref_case
     return t
@@ -138,15 +148,15 @@ def case_table(obs: pd.DataFrame, cost: pd.DataFrame, cfg: StudyConfig) -> pd.Da
         zs = np.abs(g[["fcc_z", "ekin_z"]].to_numpy(float))
         c = cost[(cost.integrator == integ) & (cost.treatment == treat)
                  & np.isclose(cost.dt, dt) & (cost.n == n_cost)] if len(cost) else cost
-        # resolution of the comparison: the combined SE, as a fraction of a paper-length error
+        # resolution of the comparison: the threshold in units of a paper-length run's error
+        res = g[["fcc_resolution", "ekin_resolution"]].to_numpy(float)
         rows.append(dict(case=case, integrator=integ, treatment=treat, dt=dt,
                          reference=bool(g.reference.iloc[0]),
                          max_abs_z=float(np.nanmax(zs)) if np.isfinite(zs).any() else math.nan,
                          all_ran=bool((g.failed == 0).all()),
                          passes=bool((g.failed == 0).all() and np.isfinite(zs).all()
-                                     and (zs < Z_PASS).all()),
-                         resolution=float(np.nanmedian(g[["fcc_resolution", "ekin_resolution"]]
-                                                       .to_numpy(float))),
+                                     and (zs < z_pass(cfg)).all()),
+                         resolution=float(np.nanmedian(res)) if np.isfinite(res).any() else math.nan,
                          us_per_sim_s=float(c.us_per_sim_s.iloc[0]) if len(c) else math.nan,
                          us_per_sim_s_sd=float(c.us_per_sim_s_sd.iloc[0]) if len(c) else math.nan,
                          status=g.status[g.status != "ok"].iloc[0] if (g.status != "ok").any()
@@ -250,8 +260,11 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
     ns = ", ".join(map(str, cfg.obs_ns))
     if not len(cand):
         return dict(sentence=f"No case reached f_cc and E_kin of the reference within "
-                             f"{Z_PASS:g} standard errors at every N = {ns}.", best=None)
-    best = cand.sort_values("us_per_sim_s").iloc[0]
+                             f"{z_pass(cfg):.2f} standard errors at every N = {ns}.", best=None)
+    # timings within the cheapest one's spread are a tie: the tie goes to the smallest worst |z|
+    cheapest = cand.sort_values("us_per_sim_s").iloc[0]
+    ties = cand[cand.us_per_sim_s <= cheapest.us_per_sim_s + cheapest.us_per_sim_s_sd]
+    best = ties.sort_values("max_abs_z").iloc[0]
     if len(paper):
         p = paper.iloc[0]
         ratio = p.us_per_sim_s / best.us_per_sim_s
@@ -265,12 +278,13 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
     else:
         ratio, paper_note = math.nan, "(the paper's settings were not run)"
     sentence = (f"{best.integrator.capitalize()} with the {best.treatment} friction treatment at "
-                f"dt = {best['dt']:.3g} s reaches the reference's f_cc and E_kin within 2 combined "
-                f"standard errors at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
+                f"dt = {best['dt']:.3g} s reaches the reference's f_cc and E_kin within "
+                f"{z_pass(cfg):.2f} combined standard errors at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
                 f"cost, {best.us_per_sim_s / 1e6:.3g} ± {best.us_per_sim_s_sd / 1e6:.2g} s of wall "
-                f"time per simulated second at N = {max(cfg.obs_ns)}: {paper_note}.")
+                f"time per simulated second at N = {max(cfg.obs_ns)} (ties within the timing spread "
+                f"go to the more accurate case): {paper_note}.")
     res = float(np.nanmedian(cases.resolution))
-    sentence += (f" The comparison resolves differences of 2 combined standard errors, about "
+    sentence += (f" The comparison resolves differences of {z_pass(cfg):.2f} combined standard errors, about "
                  f"{res:.1f}× the statistical error of one paper-length (100 s) run: a setting that "
                  f"passes is consistent with the reference at that resolution, not proven equal.")
     return dict(sentence=sentence, best=best.to_dict(), ratio=ratio)
