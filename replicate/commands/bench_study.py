@@ -20,7 +20,7 @@ def add_parser(bench) -> None:
     parser.add_argument("--parts", default=None, metavar="LIST",
                         help="comma-separated parts (default all): " + ", ".join(
                             ("p1_restitution", "p1_energy", "p1_cost", "p1_obs", "p2_cost", "p2_obs",
-                             "p3_scale", "p4_camera", "p4_e2e", "p5_sweeps")))
+                             "p3_scale", "p3_peers", "p4_camera", "p4_e2e", "p5_sweeps")))
     parser.add_argument("--out", default="runs/study", help="output folder (default runs/study)")
     parser.add_argument("--docs", default=None, metavar="DIR",
                         help="also write DIR/STUDY.md and the figures and small CSVs to DIR/study/")

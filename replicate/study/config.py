@@ -65,6 +65,7 @@ class StudyConfig:
     # part 3: scale
     scale_ns: tuple = (1, 3, 10, 30, 78, 300, 1000, 3000, 10000)
     scale_repeats: int = 5
+    peer_max_n: int = 3000
     # part 4: camera
     camera_frames: int = 100
     camera_repeats: int = 3

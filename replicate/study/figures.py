@@ -156,7 +156,7 @@ def scale(s: dict, cfg, stamp: dict, peers: pd.DataFrame | None = None):
         ax.plot(n, a * n**b, "k--", lw=0.8, label=f"fit N ≥ 30: ∝ N^{b:.3f} ± {b_se:.3f}")
     if peers is not None and len(peers):
         for label, g in peers.groupby("label"):
-            ax.plot(g.n, g.us_per_step, "^", ms=5, label=label)
+            ax.errorbar(g.n, g.us_per_step, yerr=g.us_per_step_sd, fmt="^", ms=5, label=label)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("N (dish scaled to one area fraction above 78)", fontsize=8)

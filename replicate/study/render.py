@@ -247,14 +247,17 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
            ("p", stamp_line + " Timings: median over repeats ± standard deviation over repeats "
                  "(one core, the VM shared with other work: expect ±20 %). Observables: mean over "
                  "independent seeds ± standard error of that mean. Regenerate with "
-                 f"`replicate bench study{'' if cfg.name == 'default' else ' --' + cfg.name}`.")]
+                 f"`replicate bench study{'' if cfg.name == 'default' else ' --' + cfg.name} --docs docs` "
+                 "(resumable: a killed study picks up where it stopped).")]
     ref = f"{cfg.reference[0]} with the {cfg.reference[1]} friction at dt = {float(cfg.reference[2]):g} s"
     out += [("h2", "1. Integrator × time step"),
             ("p", f"Gear6 and Verlet, each friction treatment (impulse, implicit, explicit), dt from "
                   f"{min(c for c in cfg.dts if c != 'max'):g} s to the largest the scene accepts "
                   f"(the contact at 1 m/s in 20 steps, {meta.get('largest_dt', math.nan):.3g} s). "
                   f"Restitution: a head-on impact with the production kernel against a DOP853 "
-                  f"integration of the contact ODE (rtol 1e-11). Energy: {cfg.energy_n} spheres "
+                  f"integration of the contact ODE (rtol 1e-11); the impact is deterministic (a "
+                  f"repeat gives the same e to the last digit), so these numbers carry no spread. "
+                  f"Energy: {cfg.energy_n} spheres "
                   f"bouncing off each other and the wall for {cfg.energy_time:g} s with γ_n = 0 "
                   f"and no shear (a dissipation-free run; the friction treatment plays no part in "
                   f"either test). Observables: f_cc and E_kin at N = "
@@ -403,33 +406,33 @@ def _load(folder: Path):
         from replicate.study.store import PartStore
 
         frames = {p: PartStore(folder, p).rows() for p in PARTS}
-    return cfg, meta, summarise(frames, cfg)
+    return cfg, meta, summarise(frames, cfg), frames
 
 
-def peers_points():
-    """LAMMPS (or other peers') cost points from ``replicate.peers`` if that module exists.
+def peers_points(frames: dict | None = None):
+    """LAMMPS cost points (part ``p3_peers``) and a sentence on where they come from.
 
-    The hook: a function ``scale_points()`` returning a DataFrame with columns
-    ``n``, ``us_per_step``, ``label``. Returns (DataFrame or None, note).
+    The points exist when ``replicate.peers`` (``replicate bench peers``) is on
+    this branch and LAMMPS is installed; otherwise the note says which is missing.
+    Returns (DataFrame or None, note).
     """
-    import importlib
+    import importlib.util
     import shutil
 
-    try:
-        peers = importlib.import_module("replicate.peers")
-    except ModuleNotFoundError:
-        lmp = shutil.which("lmp") or shutil.which("lmp_serial")
-        return None, (f"LAMMPS is installed ({lmp}) but `replicate.peers` (`replicate bench peers`) "
-                      "is not on this branch yet: no LAMMPS points; the hook is "
-                      "`replicate.peers.scale_points()`." if lmp else "LAMMPS is not installed.")
-    fn = getattr(peers, "scale_points", None)
-    if fn is None:
-        return None, "`replicate.peers` has no `scale_points()`: no peer points."
-    try:
-        df = fn()
-    except Exception as exc:  # a peer that cannot run must not sink the study
-        return None, f"`replicate.peers.scale_points()` failed: {exc}"
-    return df, "Peer points from `replicate.peers.scale_points()`."
+    df = (frames or {}).get("p3_peers")
+    if df is not None and len(df):
+        g = df.groupby(["n", "label"]).us_per_step
+        pts = pd.DataFrame({"us_per_step": g.median(), "us_per_step_sd": g.std()}).reset_index()
+        return pts, (f"LAMMPS points (`replicate.peers.run_lammps`, the closest scene LAMMPS can "
+                     f"express, same N, dt and start state, one core): "
+                     + ", ".join(f"N = {r.n}: {r.us_per_step:.3g} µs" for _, r in pts.iterrows()) + ".")
+    lmp = shutil.which("lmp") or shutil.which("lmp_serial")
+    if importlib.util.find_spec("replicate.peers") is None:
+        return None, (f"LAMMPS is installed ({lmp}) but `replicate.peers` (`replicate bench peers`, "
+                      "branch physics) is not on this branch: no LAMMPS points yet; part `p3_peers` "
+                      "runs them once it is (the hook: `replicate.peers.find_lammps`, `run_lammps`)."
+                      if lmp else "LAMMPS is not installed: no peer points.")
+    return None, "No LAMMPS points in this study's output."
 
 
 def write_outputs(cfg: StudyConfig, out, frames: dict | None = None, docs=None) -> dict:
@@ -456,7 +459,7 @@ def write_outputs(cfg: StudyConfig, out, frames: dict | None = None, docs=None) 
                  "scale", "camera", "e2e", "protocol_check", "protocol_full"):
         if len(s[name]):
             write_text_atomic(out / f"summary_{name}.csv", s[name].to_csv(index=False))
-    peers, note = peers_points()
+    peers, note = peers_points(frames)
     make_figures(s, cfg, meta, out, peers)
     bl = blocks(s, cfg, meta, note)
     write_text_atomic(out / "STUDY.md", to_markdown(bl, image_prefix=""))
@@ -484,8 +487,8 @@ def study_section_html(folder) -> str:
     """The report's section, rendered from a study's output folder."""
     folder = Path(folder)
     try:
-        cfg, meta, s = _load(folder)
-        return to_html(blocks(s, cfg, meta, peers_points()[1]), folder)
+        cfg, meta, s, frames = _load(folder)
+        return to_html(blocks(s, cfg, meta, peers_points(frames)[1]), folder)
     except Exception as exc:  # a damaged study folder must not sink the report it sits in
         return (f"<h2 id='study'>What accuracy costs in time</h2><p>The study in "
                 f"{html.escape(str(folder))} could not be rendered: {html.escape(repr(exc))}. "

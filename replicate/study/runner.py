@@ -19,17 +19,23 @@ PARTS = {
     "p2_cost": ("effect", effects.effect_cost_units, effects.run_effect_cost),
     "p2_obs": ("effect", effects.effect_obs_units, effects.run_effect_obs),
     "p3_scale": ("scale", scale.scale_units, scale.run_scale),
+    "p3_peers": ("scale", scale.peer_units, scale.run_peer),
     "p4_camera": ("camera", camera.camera_units, camera.run_camera),
     "p4_e2e": ("e2e", camera.e2e_units, camera.run_e2e),
     "p5_sweeps": ("protocol", protocol.protocol_units, None),
 }
 
 
+#: Parts that run no simulation: keyed on the camera's code alone.
+CAMERA_ONLY = {"p4_camera": ("vision",)}
+
+
 def _planned(cfg: StudyConfig, parts):
     plan = {}
     for name in parts:
         prefix, units, _ = PARTS[name]
-        plan[name] = [(u, unit_key(name, u, cfg.part(prefix))) for u in units(cfg)]
+        packages = CAMERA_ONLY.get(name)
+        plan[name] = [(u, unit_key(name, u, cfg.part(prefix), packages)) for u in units(cfg)]
     return plan
 
 

@@ -105,3 +105,43 @@ def fit_exponent(df, n_min: int = 30):
     s2 = float(((y - A @ coef) ** 2).sum()) / dof
     cov = s2 * np.linalg.inv(A.T @ A)
     return float(coef[1]), float(math.sqrt(cov[1, 1])), float(math.exp(coef[0]))
+
+
+# ------------------------------------------------------------------ peers (LAMMPS)
+
+def _lammps():
+    """(replicate.peers, binary) when both exist on this branch and machine, else (None, None)."""
+    import importlib
+
+    try:
+        peers = importlib.import_module("replicate.peers")
+    except ModuleNotFoundError:
+        return None, None
+    find = getattr(peers, "find_lammps", None)
+    binary = find() if find is not None else None
+    return (peers, binary) if binary and hasattr(peers, "run_lammps") else (None, None)
+
+
+def peer_units(cfg: StudyConfig) -> list[dict]:
+    """One unit per N when ``replicate bench peers`` (replicate/peers.py) and LAMMPS exist."""
+    peers, _ = _lammps()
+    return [dict(n=n) for n in cfg.scale_ns if n <= cfg.peer_max_n] if peers else []
+
+
+def run_peer(cfg: StudyConfig, n: int) -> list[dict]:
+    """LAMMPS's µs per step on the scene part 3 times, from the same kind of start state."""
+    from sim import Simulation, State
+    from sim.simulate import resting_height
+
+    peers, binary = _lammps()
+    scene = scaled_scene(n)
+    initial = None
+    if scene.run.initial == "given":
+        xy = lattice_positions(n, scene.geometry.dish_radius, scene.geometry.sphere_radius)
+        initial = State.at_rest(np.column_stack([xy, resting_height(scene, xy)]))
+    simulation = Simulation(scene, initial)
+    simulation.advance(int(0.05 / scene.run.dt))
+    timing = peers.run_lammps(scene, simulation.state, _steps_for(n), binary, t0=simulation.time,
+                              repeats=cfg.scale_repeats)
+    return [dict(n=n, repeat=r, us_per_step=us, label=f"LAMMPS {timing.version}".strip())
+            for r, us in enumerate(timing.runs_us)]

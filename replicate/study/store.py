@@ -10,6 +10,7 @@ stamp (machine, commit, date) goes beside the results in ``meta.json``.
 from __future__ import annotations
 
 import datetime
+import functools
 import hashlib
 import io
 import json
@@ -30,11 +31,28 @@ def write_text_atomic(path: Path, text: str | bytes) -> None:
     write_atomic(Path(path), text.encode() if isinstance(text, str) else text)
 
 
-def unit_key(part: str, params: dict, config: dict) -> str:
-    """SHA-256 (16 hex) of a unit: its parameters, its part's config and the code."""
+@functools.lru_cache(maxsize=None)
+def package_digest(packages: tuple) -> str:
+    """SHA-256 of the sources of some packages (e.g. ("vision",))."""
+    root = Path(__file__).resolve().parents[2]
+    h = hashlib.sha256()
+    for f in sorted(f for pkg in packages for f in (root / pkg).rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def unit_key(part: str, params: dict, config: dict, packages: tuple | None = None) -> str:
+    """SHA-256 (16 hex) of a unit: its parameters, its part's config and the code it runs.
+
+    ``packages``: the packages the part runs (default: sim, vision, analysis and
+    the pipeline, :func:`replicate.sweep.code_digest`), so a change elsewhere
+    (the kernel, for a camera-only part) does not redo it.
+    """
     from replicate.sweep import code_digest
 
-    text = json.dumps({"part": part, "params": params, "config": config, "code": code_digest()},
+    code = code_digest() if packages is None else package_digest(tuple(packages))
+    text = json.dumps({"part": part, "params": params, "config": config, "code": code},
                       sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
