@@ -19,6 +19,12 @@ def _stamp(fig, stamp: dict) -> None:
     fig.text(0.005, 0.005, stamp_text(stamp), fontsize=5.5, color="0.4", ha="left", va="bottom")
 
 
+def _lo(v, e):
+    """Error bar that stays positive on a log axis: (lower, upper)."""
+    e = np.nan_to_num(np.asarray(e, float))
+    return np.vstack([np.minimum(e, 0.9 * np.asarray(v, float)), e])
+
+
 def _front(ax, x, y) -> None:
     """Draw the Pareto front (no point both cheaper and more accurate) of the points."""
     pts = sorted((a, b) for a, b in zip(x, y) if np.isfinite(a) and np.isfinite(b) and b > 0)
@@ -61,7 +67,7 @@ def pareto(s: dict, cfg, stamp: dict):
                 y = float(m.max_abs_z.iloc[0]) if len(m) else math.nan
             if not np.isfinite(y):
                 continue
-            ax.errorbar(r.us_per_sim_s, max(y, 1e-16), xerr=r.us_per_sim_s_sd, fmt=_MARK[r.integrator],
+            ax.errorbar(r.us_per_sim_s, max(y, 1e-16), xerr=_lo([r.us_per_sim_s], [r.us_per_sim_s_sd]), fmt=_MARK[r.integrator],
                         color=_COLOUR.get(r.treatment, "k"), ms=5, mfc="none" if r.integrator ==
                         "verlet" else None, lw=0.6)
             if r.treatment == "impulse" or what == "z":
@@ -150,7 +156,7 @@ def scale(s: dict, cfg, stamp: dict, peers: pd.DataFrame | None = None):
     b, b_se, a = s["scale_fit"]
     fig = Figure(figsize=(8, 3.3))
     ax, bx = fig.subplots(1, 2)
-    ax.errorbar(t.n, t.us_per_step, yerr=t.us_per_step_sd, fmt="o", ms=4, label="this kernel")
+    ax.errorbar(t.n, t.us_per_step, yerr=_lo(t.us_per_step, t.us_per_step_sd), fmt="o", ms=4, label="this kernel")
     if np.isfinite(b):
         n = np.geomspace(max(cfg.scale_ns[0], 1), t.n.max(), 50)
         ax.plot(n, a * n**b, "k--", lw=0.8, label=f"fit N ≥ 30: ∝ N^{b:.3f} ± {b_se:.3f}")
@@ -183,7 +189,8 @@ def camera(s: dict, cfg, stamp: dict):
     effects = list(dict.fromkeys(t.effect))
     colour = {k: f"C{i % 10}" for i, k in enumerate(effects)}
     for _, r in t.iterrows():
-        ax.errorbar(r.us_per_frame, r.rms_px, xerr=r.us_per_frame_sd, yerr=r.rms_px_sd,
+        ax.errorbar(r.us_per_frame, r.rms_px, xerr=_lo([r.us_per_frame], [r.us_per_frame_sd]),
+                    yerr=_lo([r.rms_px], [r.rms_px_sd]),
                     fmt=marks[r.detector], color=colour[r.effect], ms=4, lw=0.5)
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -197,7 +204,8 @@ def camera(s: dict, cfg, stamp: dict):
     ax.legend(handles=h, fontsize=5.5, ncol=2)
     if len(e):
         for _, r in e.iterrows():
-            bx.errorbar(r.track_us_per_frame, abs(r.ekin_rel_err) * 100, yerr=r.ekin_rel_err_se * 100,
+            bx.errorbar(r.track_us_per_frame, abs(r.ekin_rel_err) * 100,
+                        yerr=_lo([abs(r.ekin_rel_err) * 100], [r.ekin_rel_err_se * 100]),
                         fmt=marks.get(r.detector, "x"), color=colour.get(r.effect, "k"), ms=4, lw=0.5,
                         mfc="none" if r.n != max(e.n) else None)
         bx.set_xscale("log")

@@ -1,7 +1,7 @@
 """From the parts' rows to tables (DataFrames) and the study's answer.
 
-Conventions: a timing is the median over repeats with the standard deviation
-over repeats beside it (``_sd``); an observable is the mean over seeds with
+Conventions: a timing is the median over repeats with its robust spread over
+repeats beside it (``_sd`` columns: 1.4826 × the median absolute deviation); an observable is the mean over seeds with
 the standard error of that mean (``_se``; seeds are independent runs). A
 case "reaches the observables" when, at every N, both f_cc and E_kin lie
 within :func:`z_pass` combined standard errors of the reference case: the
@@ -29,6 +29,8 @@ def z_pass(cfg: StudyConfig) -> float:
     from scipy.stats import norm
 
     return float(norm.ppf(1.0 - 0.05 / (2 * 2 * len(cfg.obs_ns))))
+#: Relative cost difference below which two passing cases tie (then the more accurate wins).
+TIE = 0.10
 #: The paper's integrator and dt, with our default friction treatment.
 PAPER_CASE = ("gear6", "impulse", PAPER_DT)
 
@@ -47,6 +49,17 @@ def _sd(x) -> float:
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
     return float(x.std(ddof=1)) if len(x) > 1 else math.nan
+
+
+def _rsd(x) -> float:
+    """Robust spread of repeated timings: 1.4826 × the median absolute deviation.
+
+    One burst of the shared VM's load in one repeat does not inflate it, as it
+    does a standard deviation; for normal noise it estimates the same σ.
+    """
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(1.4826 * np.median(np.abs(x - np.median(x)))) if len(x) > 1 else math.nan
 
 
 def restitution_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -97,8 +110,8 @@ def cost_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     g = d.groupby(["integrator", "treatment", "dt", "n"])
     return pd.DataFrame({
-        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_sd),
-        "us_per_sim_s": g.us_per_sim_s.median(), "us_per_sim_s_sd": g.us_per_sim_s.agg(_sd),
+        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_rsd),
+        "us_per_sim_s": g.us_per_sim_s.median(), "us_per_sim_s_sd": g.us_per_sim_s.agg(_rsd),
         "repeats": g.us_per_step.count()}).reset_index()
 
 
@@ -181,8 +194,8 @@ def effect_cost_table(df: pd.DataFrame) -> pd.DataFrame:
             saving = (full - h).dropna()
             rows.append(dict(n=n, effect="all effects" if effect == "all effects" else f"no {effect}"
                              if effect not in ("flat bottom", "literal normal force") else effect,
-                             us_per_step=h.median(), us_per_step_sd=_sd(h),
-                             saving_us=saving.median(), saving_sd=_sd(saving),
+                             us_per_step=h.median(), us_per_step_sd=_rsd(h),
+                             saving_us=saving.median(), saving_sd=_rsd(saving),
                              saving_pct=100 * saving.median() / full.median(), repeats=len(h)))
     return pd.DataFrame(rows)
 
@@ -215,8 +228,8 @@ def scale_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     g = df.groupby("n")
     return pd.DataFrame({
-        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_sd),
-        "ns_per_sphere": g.ns_per_sphere.median(), "ns_per_sphere_sd": g.ns_per_sphere.agg(_sd),
+        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_rsd),
+        "ns_per_sphere": g.ns_per_sphere.median(), "ns_per_sphere_sd": g.ns_per_sphere.agg(_rsd),
         "bytes_per_sphere": g.bytes_per_sphere.first(), "contacts": g.contacts.median(),
         "dish_radius_mm": g.dish_radius.first() * 1e3, "initial": g.initial.first(),
         "repeats": g.us_per_step.count()}).reset_index()
@@ -230,10 +243,10 @@ def camera_table(df: pd.DataFrame) -> pd.DataFrame:
     t = pd.DataFrame({"rms_px": g.rms_px.mean(), "rms_px_sd": g.rms_px.agg(_sd),
                       "max_px": g.max_px.max(), "detect_rate": g.detect_rate.mean(),
                       "us_per_frame": g.us_per_frame.median(),
-                      "us_per_frame_sd": g.us_per_frame.agg(_sd),
+                      "us_per_frame_sd": g.us_per_frame.agg(_rsd),
                       "repeats": g.rms_px.count()}).reset_index()
     r = df[df.kind == "render"].groupby("effect", sort=False).us_per_frame
-    render = pd.DataFrame({"render_us_per_frame": r.median(), "render_sd": r.agg(_sd)}).reset_index()
+    render = pd.DataFrame({"render_us_per_frame": r.median(), "render_sd": r.agg(_rsd)}).reset_index()
     return t.merge(render, on="effect", how="left")
 
 
@@ -247,7 +260,7 @@ def e2e_table(df: pd.DataFrame) -> pd.DataFrame:
         "fcc_true": g.fcc_true.mean(),
         "ekin_rel_err": g.ekin_rel_err.mean(), "ekin_rel_err_se": g.ekin_rel_err.agg(_sem),
         "track_us_per_frame": g.track_us_per_frame.median(),
-        "track_us_sd": g.track_us_per_frame.agg(_sd), "seeds": g.seed.count()}).reset_index()
+        "track_us_sd": g.track_us_per_frame.agg(_rsd), "seeds": g.seed.count()}).reset_index()
 
 
 def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
@@ -261,9 +274,10 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
     if not len(cand):
         return dict(sentence=f"No case reached f_cc and E_kin of the reference within "
                              f"{z_pass(cfg):.2f} standard errors at every N = {ns}.", best=None)
-    # timings within the cheapest one's spread are a tie: the tie goes to the smallest worst |z|
+    # costs within TIE of the cheapest are a tie (the shared VM's timing noise is larger):
+    # the tie goes to the smallest worst |z|
     cheapest = cand.sort_values("us_per_sim_s").iloc[0]
-    ties = cand[cand.us_per_sim_s <= cheapest.us_per_sim_s + cheapest.us_per_sim_s_sd]
+    ties = cand[cand.us_per_sim_s <= (1 + TIE) * cheapest.us_per_sim_s]
     best = ties.sort_values("max_abs_z").iloc[0]
     if len(paper):
         p = paper.iloc[0]
@@ -281,8 +295,8 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
                 f"dt = {best['dt']:.3g} s reaches the reference's f_cc and E_kin within "
                 f"{z_pass(cfg):.2f} combined standard errors at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
                 f"cost, {best.us_per_sim_s / 1e6:.3g} ± {best.us_per_sim_s_sd / 1e6:.2g} s of wall "
-                f"time per simulated second at N = {max(cfg.obs_ns)} (ties within the timing spread "
-                f"go to the more accurate case): {paper_note}.")
+                f"time per simulated second at N = {max(cfg.obs_ns)} (cases within {100 * TIE:.0f} % "
+                f"of the cheapest tie, and the tie goes to the more accurate): {paper_note}.")
     res = float(np.nanmedian(cases.resolution))
     sentence += (f" The comparison resolves differences of {z_pass(cfg):.2f} combined standard errors, about "
                  f"{res:.1f}× the statistical error of one paper-length (100 s) run: a setting that "
