@@ -193,7 +193,13 @@ def _camera_sentence(s) -> str:
         parts.append(f"{det} {100 * base.ekin_rel_err.iloc[0]:+.2g} % "
                      f"({worst.effect}: {100 * worst.ekin_rel_err:+.2g} %) at "
                      f"{g.track_us_per_frame.median():.3g} µs per frame")
-    return (f"On the camera side the tracker's error reaches the experiment's E_kin as "
+    worst = d.groupby("detector").ekin_rel_err.agg(lambda x: np.nanmax(np.abs(x)))
+    cost = d.groupby("detector").track_us_per_frame.median()
+    good = [k for k in cost.sort_values().index if worst[k] < 0.01]
+    pick = (f"Camera: the cheapest detector whose E_kin stays within 1 % of the true path's under "
+            f"every image effect is `{good[0]}`. " if good else
+            "Camera: no detector keeps E_kin within 1 % under every image effect. ")
+    return pick + (f"The tracker's error reaches the experiment's E_kin as "
             f"(N = {n}, E_kin from the track against the true path, with the paper's motion blur; "
             f"in brackets the worst image effect): " + "; ".join(parts) + ".")
 
@@ -219,7 +225,7 @@ def _effects_sentence(s) -> str:
     z = t.assign(z=np.nanmax(np.abs(t[["fcc_z", "ekin_z", "loop_mm_z"]].to_numpy(float)), axis=1))
     drop = [f"{r.effect} at N = {r.n}" for _, r in z.iterrows() if r.z < 2]
     keep = [f"{r.effect} at N = {r.n}" for _, r in z.iterrows() if not r.z < 2]
-    return ("Effects (part 2) that change no observable beyond 2 standard errors, so a question "
+    return ("Effects: those (part 2) that change no observable beyond 2 standard errors, so a question "
             "there can drop them: " + (", ".join(drop) or "none") + "; effects that matter: "
             + (", ".join(keep) or "none") + ".")
 
@@ -228,7 +234,7 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
     """The study as blocks; the first paragraph answers 'which settings do I pick?'."""
     ans = s["answer"]
     best = ans.get("best")
-    pick = ans["sentence"]
+    pick = "Simulation: " + ans["sentence"]
     if best is not None:
         from replicate.presets import PRESETS
 
