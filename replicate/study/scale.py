@@ -72,6 +72,7 @@ def run_scale(cfg: StudyConfig, n: int) -> list[dict]:
     if scene.run.initial == "given":
         xy = lattice_positions(n, scene.geometry.dish_radius, scene.geometry.sphere_radius)
         initial = State.at_rest(np.column_stack([xy, resting_height(scene, xy)]))
+    Simulation(scene, initial)   # compiles or loads the kernel: not the simulation's memory
     tracemalloc.start()
     simulation = Simulation(scene, initial)
     memory = tracemalloc.get_traced_memory()[0]
