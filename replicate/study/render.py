@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from replicate.study.config import CONFIGS, StudyConfig
+from replicate.study.summary import z_pass
 
 __all__ = ["blocks", "to_markdown", "to_html", "write_outputs", "study_section_html", "find_study"]
 
@@ -270,7 +271,10 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
                   f"{', '.join(map(str, cfg.obs_ns))}, {cfg.obs_seeds} seeds each, relax "
                   f"{cfg.obs_relax:g} s, record {cfg.obs_record:g} s, against the reference ({ref}, "
                   f"which resolves the viscous shear branch); z = (case − reference) / combined "
-                  f"standard error. The '100-s error' is the between-seed scatter scaled to the "
+                  f"standard error; a case agrees when every |z| < {z_pass(cfg):.2f} (two-sided 5 % with a Bonferroni "
+                  f"correction for its {2 * len(cfg.obs_ns)} comparisons). With {cfg.obs_seeds} seeds a standard error is "
+                  f"itself uncertain by about {100 / math.sqrt(2 * max(cfg.obs_seeds - 1, 1)):.0f} %, so a |z| just "
+                  f"above the threshold is weak evidence. The '100-s error' is the between-seed scatter scaled to the "
                   f"paper's 100 s record (√(T/100 s)), i.e. the statistical error of one paper-length "
                   f"run. Cost: wall µs per simulated second in the swirled dish, all cases timed "
                   f"one after another from one relaxed state in each of {cfg.cost_repeats} rounds."),
