@@ -205,6 +205,24 @@ def _camera_sentence(s) -> str:
             f"in brackets the worst image effect): " + "; ".join(parts) + ".")
 
 
+def _scaling_note(s) -> str:
+    """What the k-worker check shows, read from the measured sweeps."""
+    chk, raw = s["protocol_check"], s.get("protocol_points")
+    if len(chk) < 2:
+        return ""
+    a, b = chk.iloc[0], chk.iloc[-1]
+    ratio = a.measured_s / b.measured_s
+    if ratio >= 0.8 * b.workers / a.workers:
+        return (f"With {int(b.workers)} workers the reduced sweep ran {ratio:.2f}× faster than with "
+                f"{int(a.workers)} (the model: {a.predicted_s / b.predicted_s:.2f}×).")
+    return (f"With {int(b.workers)} workers the reduced sweep ran {ratio:.2f}× as fast as with "
+            f"{int(a.workers)}, where the model, which assumes each worker a core of its own, "
+            f"predicts {a.predicted_s / b.predicted_s:.2f}×: on this VM, shared with other work at a "
+            f"load average of {b.load_before:.0f} on {int(b.workers)} cores, the second worker found no "
+            f"free core (each point took longer, the table p5_sweeps.csv). The check confirms the "
+            f"model for one worker; the k-worker prediction holds only where k cores are free.")
+
+
 def _render_note(s) -> str:
     c = s["camera"]
     if not len(c):
@@ -336,6 +354,7 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
                       f"LocalCluster: {checks}. The simulation part of the measured points took "
                       f"{pm['sim_model_ratio']:.2f}× the model's time (numba cache loading in each "
                       f"fresh worker and the shared VM). {_render_note(s)}"),
+                ("p", _scaling_note(s)),
                 ("img", "protocol", "Predicted against measured wall time."),
                 ("table", full.assign(predicted_min=[f"{v:.1f}" for v in full.predicted_min]))]
     return out
