@@ -1,7 +1,10 @@
 """Contact force laws (Scherer et al. 2000, Eqs. 2–4), one per function.
 
-Each law is a small numba function of scalars; the force kernel in
-:mod:`sim.forces` composes them. All quantities SI.
+Each law is a small numba function of scalars (callable from Python too),
+compiled inline into whichever kernel calls it (:func:`law`). The kernel factories of
+:mod:`sim.forces` and :mod:`sim.impulses` compose them: a law is chosen by
+passing its function (see :class:`sim.laws.Laws`), never by a flag tested
+inside a loop. All quantities SI.
 """
 
 from __future__ import annotations
@@ -12,7 +15,46 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, inline="always")
+def law(fn=None, *, key: str | None = None):
+    """Compile a law, or a piece of a kernel, inline into whichever kernel calls it.
+
+    ``@law`` on a module-level function: a numba function (callable from
+    Python too, cached on disk). ``@law(key=...)`` on a function a factory
+    builds (a closure over the laws it composes): ``key`` names what it
+    closes over.
+
+    numba keys its disk cache of a kernel on the values the kernel closes
+    over, and a compiled function is such a value through an identity that
+    is random per process; every function here gets a stable one (its
+    qualified name and key), so the kernels composed of them load from the
+    cache instead of recompiling in every process.
+    """
+
+    def wrap(f):
+        dispatcher = nb.njit(inline="always", cache=key is None)(f)
+        dispatcher._set_uuid(f"{f.__module__}.{f.__qualname__}{key or ''}")
+        return dispatcher
+
+    return wrap(fn) if fn is not None else wrap
+
+
+
+@law
+def hertz_clipped(overlap, approach_speed, youngs, gamma_n):
+    """Eq. (2) with the force never attractive: max(F_n, 0) (N); see :func:`hertz_normal_force`."""
+    f = math.sqrt(overlap) * (youngs * overlap - gamma_n * approach_speed)
+    if f < 0.0:
+        f = 0.0
+    return f
+
+
+@law
+def hertz_literal(overlap, approach_speed, youngs, gamma_n):
+    """Eq. (2) literally, slightly attractive near the end of a damped contact (N)."""
+    return math.sqrt(overlap) * (youngs * overlap - gamma_n * approach_speed)
+
+
+@law
 def hertz_normal_force(overlap, approach_speed, youngs, gamma_n, clip):
     """Magnitude of the normal force along n, Eq. (2).
 
@@ -27,23 +69,21 @@ def hertz_normal_force(overlap, approach_speed, youngs, gamma_n, clip):
     youngs, gamma_n : float
         Y (kg m^-1/2 s^-2) and γ_n (kg m^-1/2 s^-1).
     clip : bool
-        Compile-time constant at the call site. True: a contact never pulls
-        (F_n ≥ 0). False: Eq. (2) literally, slightly attractive near the end
-        of a damped contact.
+        True: a contact never pulls (F_n ≥ 0), :func:`hertz_clipped`.
+        False: Eq. (2) literally, :func:`hertz_literal`. The kernels call
+        one of those two directly (the scene's ``contact.normal_force``).
 
     Returns
     -------
     float
         F_n (N), positive = repulsive.
     """
-    root = math.sqrt(overlap)
-    f = root * (youngs * overlap - gamma_n * approach_speed)
-    if clip and f < 0.0:
-        f = 0.0
-    return f
+    if clip:
+        return hertz_clipped(overlap, approach_speed, youngs, gamma_n)
+    return hertz_literal(overlap, approach_speed, youngs, gamma_n)
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def coulomb_viscous_shear(sx, sy, sz, normal_magnitude, mu_s, gamma_s):
     """Shear force against the slip velocity, Eq. (3).
 
@@ -66,7 +106,7 @@ def coulomb_viscous_shear(sx, sy, sz, normal_magnitude, mu_s, gamma_s):
     return scale * sx, scale * sy, scale * sz
 
 
-@nb.njit(cache=True, inline="always")
+@law
 def rolling_friction(vx, vy, vz, normal_magnitude, mu_r_over_radius, viscous_cap):
     """Rolling friction at the bottom, Eq. (4), a force at the centre.
 
@@ -90,6 +130,49 @@ def rolling_friction(vx, vy, vz, normal_magnitude, mu_r_over_radius, viscous_cap
     return scale * vx, scale * vy, scale * vz
 
 
+@law
+def coulomb_viscous_impulse(sx, sy, sz, coefficient, cap):
+    """Tangential impulse of one step against the slip, Eq. (3) integrated exactly.
+
+    J = −c v_s, with |J| ≤ ``cap`` = μ_s |F_n| dt (Coulomb). ``coefficient``
+    c = (1 − exp(−γ_s k dt)) / k (kg) is the exact impulse of the viscous
+    branch over dt for a lone contact (see :mod:`sim.impulses`).
+
+    Returns
+    -------
+    (jx, jy, jz) : floats (N s)
+    """
+    jx = -coefficient * sx
+    jy = -coefficient * sy
+    jz = -coefficient * sz
+    j2 = jx * jx + jy * jy + jz * jz
+    if j2 > cap * cap:
+        scale = cap / math.sqrt(j2)
+        jx *= scale
+        jy *= scale
+        jz *= scale
+    return jx, jy, jz
+
+
+@law
+def rolling_impulse(vx, vy, vz, cap, mass):
+    """Rolling-friction impulse of one step, Eq. (4) integrated: it stops a sphere at most.
+
+    J = −v̂ min(``cap``, m |v|) with ``cap`` = μ_r |F_n| dt / r_p and v the
+    sphere's velocity along the bottom.
+
+    Returns
+    -------
+    (jx, jy, jz) : floats (N s)
+    """
+    speed2 = vx * vx + vy * vy + vz * vz
+    if speed2 == 0.0:
+        return 0.0, 0.0, 0.0
+    speed = math.sqrt(speed2)
+    scale = -min(cap, mass * speed) / speed
+    return scale * vx, scale * vy, scale * vz
+
+
 def implicit_viscous_coefficient(gamma: float, inverse_mass: float, response_time: float) -> float:
     """Viscous coefficient of a backward-Euler treatment of F = −γ v_s.
 
@@ -106,7 +189,7 @@ def implicit_viscous_coefficient(gamma: float, inverse_mass: float, response_tim
     return gamma / (1.0 + gamma * inverse_mass * response_time)
 
 
-@nb.njit(cache=True)
+@law
 def rng_uniform(state):
     """Uniform deviate in [−1, 1) from a xorshift64* generator.
 
