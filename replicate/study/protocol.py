@@ -81,8 +81,8 @@ def makespan(costs, workers: int) -> float:
 
 
 def us_per_step_model(scale: pd.DataFrame):
-    """N -> µs per step: log–log interpolation of part 3's medians."""
-    med = scale.groupby("n").us_per_step.median()
+    """N -> µs per step: log–log interpolation of part 3's best-of-repeats."""
+    med = scale.groupby("n").us_per_step.min()
     ln, lu = np.log(med.index.to_numpy(float)), np.log(med.to_numpy(float))
 
     def f(n):

@@ -269,7 +269,7 @@ def blocks(s: dict, cfg: StudyConfig, meta: dict, peers_note: str = "") -> list:
     stamp_line = f"Machine: {meta.get('machine')}; commit {meta.get('commit')}; {meta.get('date')}; " \
                  f"configuration `{cfg.name}`."
     out = [("h1", "What accuracy costs in time"), ("p", "**Which settings to pick.** " + pick),
-           ("p", stamp_line + " Timings: median over repeats ± robust spread over repeats (1.4826 × median absolute deviation) "
+           ("p", stamp_line + " Timings: best of the repeats (interference on the shared VM only adds time; its timings are bimodal, ~2.5 and ~5 µs per step at N = 70) ± robust spread over repeats (1.4826 × median absolute deviation) "
                  "(one core, the VM shared with other work: expect ±20 %). Observables: mean over "
                  "independent seeds ± standard error of that mean. Regenerate with "
                  f"`replicate bench study{'' if cfg.name == 'default' else ' --' + cfg.name} --docs docs` "

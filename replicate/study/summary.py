@@ -1,6 +1,8 @@
 """From the parts' rows to tables (DataFrames) and the study's answer.
 
-Conventions: a timing is the median over repeats with its robust spread over
+Conventions: a timing is the best of its repeats (the project's bench
+convention: on the shared VM interference only ever adds time, and its timings
+are bimodal, so a median flips between modes) with its robust spread over
 repeats beside it (``_sd`` columns: 1.4826 × the median absolute deviation); an observable is the mean over seeds with
 the standard error of that mean (``_se``; seeds are independent runs). A
 case "reaches the observables" when, at every N, both f_cc and E_kin lie
@@ -29,8 +31,21 @@ def z_pass(cfg: StudyConfig) -> float:
     from scipy.stats import norm
 
     return float(norm.ppf(1.0 - 0.05 / (2 * 2 * len(cfg.obs_ns))))
-#: Relative cost difference below which two passing cases tie (then the more accurate wins).
-TIE = 0.10
+#: Relative cost difference below which two passing cases tie (then the more accurate wins):
+#: the VM's timing noise (README: ±20 %).
+TIE = 0.20
+
+
+def explicit_overshoots(dt: float) -> bool:
+    """Whether the explicit viscous shear overshoots at dt: γ_s k dt > 2 at the bottom (MODEL.md §3).
+
+    k = 1/m + r_p²/I = 3.5/m for a sphere on a boundary; the default scene's γ_s, m.
+    """
+    from sim import Scene
+
+    sc = Scene()
+    k = 1.0 / sc.mass + sc.geometry.sphere_radius**2 / sc.inertia
+    return sc.contact.gamma_s * k * dt > 2.0
 #: The paper's integrator and dt, with our default friction treatment.
 PAPER_CASE = ("gear6", "impulse", PAPER_DT)
 
@@ -110,8 +125,8 @@ def cost_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     g = d.groupby(["integrator", "treatment", "dt", "n"])
     return pd.DataFrame({
-        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_rsd),
-        "us_per_sim_s": g.us_per_sim_s.median(), "us_per_sim_s_sd": g.us_per_sim_s.agg(_rsd),
+        "us_per_step": g.us_per_step.min(), "us_per_step_sd": g.us_per_step.agg(_rsd),
+        "us_per_sim_s": g.us_per_sim_s.min(), "us_per_sim_s_sd": g.us_per_sim_s.agg(_rsd),
         "repeats": g.us_per_step.count()}).reset_index()
 
 
@@ -194,9 +209,9 @@ def effect_cost_table(df: pd.DataFrame) -> pd.DataFrame:
             saving = (full - h).dropna()
             rows.append(dict(n=n, effect="all effects" if effect == "all effects" else f"no {effect}"
                              if effect not in ("flat bottom", "literal normal force") else effect,
-                             us_per_step=h.median(), us_per_step_sd=_rsd(h),
-                             saving_us=saving.median(), saving_sd=_rsd(saving),
-                             saving_pct=100 * saving.median() / full.median(), repeats=len(h)))
+                             us_per_step=h.min(), us_per_step_sd=_rsd(h),
+                             saving_us=full.min() - h.min(), saving_sd=_rsd(saving),
+                             saving_pct=100 * (full.min() - h.min()) / full.min(), repeats=len(h)))
     return pd.DataFrame(rows)
 
 
@@ -228,8 +243,8 @@ def scale_table(df: pd.DataFrame) -> pd.DataFrame:
         return pd.DataFrame()
     g = df.groupby("n")
     return pd.DataFrame({
-        "us_per_step": g.us_per_step.median(), "us_per_step_sd": g.us_per_step.agg(_rsd),
-        "ns_per_sphere": g.ns_per_sphere.median(), "ns_per_sphere_sd": g.ns_per_sphere.agg(_rsd),
+        "us_per_step": g.us_per_step.min(), "us_per_step_sd": g.us_per_step.agg(_rsd),
+        "ns_per_sphere": g.ns_per_sphere.min(), "ns_per_sphere_sd": g.ns_per_sphere.agg(_rsd),
         "bytes_per_sphere": g.bytes_per_sphere.first(), "contacts": g.contacts.median(),
         "dish_radius_mm": g.dish_radius.first() * 1e3, "initial": g.initial.first(),
         "repeats": g.us_per_step.count()}).reset_index()
@@ -242,11 +257,11 @@ def camera_table(df: pd.DataFrame) -> pd.DataFrame:
     g = d.groupby(["detector", "effect"], sort=False)
     t = pd.DataFrame({"rms_px": g.rms_px.mean(), "rms_px_sd": g.rms_px.agg(_sd),
                       "max_px": g.max_px.max(), "detect_rate": g.detect_rate.mean(),
-                      "us_per_frame": g.us_per_frame.median(),
+                      "us_per_frame": g.us_per_frame.min(),
                       "us_per_frame_sd": g.us_per_frame.agg(_rsd),
                       "repeats": g.rms_px.count()}).reset_index()
     r = df[df.kind == "render"].groupby("effect", sort=False).us_per_frame
-    render = pd.DataFrame({"render_us_per_frame": r.median(), "render_sd": r.agg(_rsd)}).reset_index()
+    render = pd.DataFrame({"render_us_per_frame": r.min(), "render_sd": r.agg(_rsd)}).reset_index()
     return t.merge(render, on="effect", how="left")
 
 
@@ -259,7 +274,7 @@ def e2e_table(df: pd.DataFrame) -> pd.DataFrame:
         "fcc_err": g.fcc_err.mean(), "fcc_err_se": g.fcc_err.agg(_sem),
         "fcc_true": g.fcc_true.mean(),
         "ekin_rel_err": g.ekin_rel_err.mean(), "ekin_rel_err_se": g.ekin_rel_err.agg(_sem),
-        "track_us_per_frame": g.track_us_per_frame.median(),
+        "track_us_per_frame": g.track_us_per_frame.min(),
         "track_us_sd": g.track_us_per_frame.agg(_rsd), "seeds": g.seed.count()}).reset_index()
 
 
@@ -267,7 +282,9 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
     """The cheapest passing case and how it compares with the paper's settings."""
     if not len(cases):
         return dict(sentence="Part 1 has no observable cases yet.", best=None)
-    cand = cases[cases.passes & ~cases.reference & np.isfinite(cases.us_per_sim_s)]
+    # the explicit law where it overshoots is not offered, even where the observables pass
+    stable = ~((cases.treatment == "explicit") & cases["dt"].map(explicit_overshoots))
+    cand = cases[cases.passes & ~cases.reference & np.isfinite(cases.us_per_sim_s) & stable]
     paper = cases[(cases.integrator == PAPER_CASE[0]) & (cases.treatment == PAPER_CASE[1])
                   & np.isclose(cases.dt, PAPER_CASE[2])]
     ns = ", ".join(map(str, cfg.obs_ns))
@@ -296,7 +313,9 @@ def answer(cases: pd.DataFrame, cfg: StudyConfig) -> dict:
                 f"{z_pass(cfg):.2f} combined standard errors at every N = {ns} (worst |z| = {best.max_abs_z:.1f}) at the least "
                 f"cost, {best.us_per_sim_s / 1e6:.3g} ± {best.us_per_sim_s_sd / 1e6:.2g} s of wall "
                 f"time per simulated second at N = {max(cfg.obs_ns)} (cases within {100 * TIE:.0f} % "
-                f"of the cheapest tie, and the tie goes to the more accurate): {paper_note}.")
+                f"of the cheapest tie, the VM's timing noise, and the tie goes to the more accurate; "
+                f"the explicit shear above dt = 37 µs, where it overshoots, is not offered): "
+                f"{paper_note}.")
     res = float(np.nanmedian(cases.resolution))
     sentence += (f" The comparison resolves differences of {z_pass(cfg):.2f} combined standard errors, about "
                  f"{res:.1f}× the statistical error of one paper-length (100 s) run: a setting that "
