@@ -11,9 +11,9 @@ standard errors at N = 10, 45 and 70: Verlet, impulse friction, the largest
 time step the scene accepts that divides the 20 ms sampling interval
 (0.02 s / 256 = 78.1 µs; the scene's limit is the contact at 1 m/s in 20
 steps, 78.4 µs). Measured on the rewritten kernel (docs/STUDY.md): 1.8 ± 0.4
-times cheaper than the paper's Gear6 at 5e-5 s at N = 70 (1.67 ± 0.05 on the
-kernel before); its restitution coefficient differs from a DOP853
-integration of the contact law by 9e-4 at 1 m/s and 1e-5 at 0.1 m/s. The
+times cheaper than the paper's Gear6 at 5e-5 s at N = 70; its restitution
+coefficient differs from a DOP853 integration of the contact law by 9e-4 at
+1 m/s and 1e-5 at 0.1 m/s. The
 study's comparison resolves about 6 statistical errors of one 100 s run, not
 one: a preset for surveys and quick looks, not for final numbers.
 """
