@@ -6,16 +6,16 @@ still win. None is the default: without ``--preset`` a run uses the paper's
 settings (Gear6, dt = 5e-5 s).
 
 ``fast``: the cheapest setting that ``replicate bench study`` (docs/STUDY.md,
-part 1) found to reproduce f_cc and E_kin of a resolved reference within 2
-standard errors at N = 10, 45 and 70: Verlet, impulse friction, the largest
+part 1) found to reproduce f_cc and E_kin of a resolved reference within 2.64
+combined standard errors (5 %, Bonferroni over its 6 tests) at N = 10, 45, 70: Verlet, impulse friction, the largest
 time step the scene accepts that divides the 20 ms sampling interval
 (0.02 s / 256 = 78.1 µs; the scene's limit is the contact at 1 m/s in 20
 steps, 78.4 µs). Measured on the rewritten kernel (docs/STUDY.md): 1.8 ± 0.4
 times cheaper than the paper's Gear6 at 5e-5 s at N = 70; its restitution
 coefficient differs from a DOP853 integration of the contact law by 9e-4 at
-1 m/s and 1e-5 at 0.1 m/s. The
-study's comparison resolves about 6 statistical errors of one 100 s run, not
-one: a preset for surveys and quick looks, not for final numbers.
+1 m/s and 1e-5 at 0.1 m/s. The study's comparison resolves about 6
+statistical errors of one 100 s run, not one: a preset for surveys and quick
+looks, not for final numbers.
 """
 from __future__ import annotations
 
