@@ -306,10 +306,10 @@ def make_force_kernel(laws: Laws):
                         force[i, 2] += fz
                     if RECORD:
                         bottom_i[n_bottom] = i
-                        bottom_nf[n_bottom, 0] = nx
-                        bottom_nf[n_bottom, 1] = ny
-                        bottom_nf[n_bottom, 2] = nz
-                        bottom_nf[n_bottom, 3] = fn
+                        bottom_nf[0, n_bottom] = nx
+                        bottom_nf[1, n_bottom] = ny
+                        bottom_nf[2, n_bottom] = nz
+                        bottom_nf[3, n_bottom] = fn
                         n_bottom += 1
             if WALL:
                 # the square root only for spheres within r_p of the wall

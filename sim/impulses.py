@@ -152,35 +152,86 @@ def make_impulse_pass(laws: Laws):
                     spin[j, 1] += qy * inv_i
                     spin[j, 2] += qz * inv_i
         c = prm.impulse_wall
-        for wall in range(2):
-            index = ws.wall_i if wall else ws.bottom_i
-            nf = ws.wall_nf if wall else ws.bottom_nf
-            for k in range(counts[2] if wall else counts[1]):
+        # The bottom contacts: each sphere has at most one and it touches no
+        # other sphere, so they are independent of each other, and their
+        # order within the Gauss–Seidel pass does not matter. The velocities
+        # and spins of the spheres on the bottom are gathered into rows, the
+        # contacts computed in a loop over rows that LLVM vectorises (the
+        # arithmetic of each contact unchanged), then scattered back.
+        bottom = ws.bottom_i
+        bnf = ws.bottom_nf
+        uw = ws.bottom_uw
+        n_bottom = counts[1]
+        if SHEAR or ROLLING:
+            for k in range(n_bottom):
+                i = bottom[k]
+                uw[0, k] = vel[i, 0]
+                uw[1, k] = vel[i, 1]
+                uw[2, k] = vel[i, 2]
+                if SPIN:
+                    uw[3, k] = spin[i, 0]
+                    uw[4, k] = spin[i, 1]
+                    uw[5, k] = spin[i, 2]
+        for k in range(n_bottom):
+            nx = bnf[0, k]
+            ny = bnf[1, k]
+            nz = bnf[2, k]
+            fn = abs(bnf[3, k])
+            ux = uw[0, k]
+            uy = uw[1, k]
+            uz = uw[2, k]
+            if SHEAR:
+                if SPIN:
+                    wx = uw[3, k]
+                    wy = uw[4, k]
+                    wz = uw[5, k]
+                jx, jy, jz, qx, qy, qz = contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn,
+                                                         c, prm)
+                ux += jx * inv_m
+                uy += jy * inv_m
+                uz += jz * inv_m
+                if SPIN:
+                    uw[3, k] = wx + qx * inv_i
+                    uw[4, k] = wy + qy * inv_i
+                    uw[5, k] = wz + qz * inv_i
+            if ROLLING:
+                vn = ux * nx + uy * ny + uz * nz
+                jx, jy, jz = rolling(ux - vn * nx, uy - vn * ny, uz - vn * nz,
+                                     prm.rolling_cap * fn, prm.mass)
+                ux += jx * inv_m
+                uy += jy * inv_m
+                uz += jz * inv_m
+            uw[0, k] = ux
+            uw[1, k] = uy
+            uw[2, k] = uz
+        if SHEAR or ROLLING:
+            for k in range(n_bottom):
+                i = bottom[k]
+                vel[i, 0] = uw[0, k]
+                vel[i, 1] = uw[1, k]
+                vel[i, 2] = uw[2, k]
+                if SPIN:
+                    spin[i, 0] = uw[3, k]
+                    spin[i, 1] = uw[4, k]
+                    spin[i, 2] = uw[5, k]
+        if SHEAR:
+            index = ws.wall_i
+            nf = ws.wall_nf
+            for k in range(counts[2]):
                 i = index[k]
-                nx = nf[k, 0]
-                ny = nf[k, 1]
-                nz = nf[k, 2]
-                fn = abs(nf[k, 3])
-                if SHEAR:
-                    if SPIN:
-                        wx = spin[i, 0]
-                        wy = spin[i, 1]
-                        wz = spin[i, 2]
-                    jx, jy, jz, qx, qy, qz = contact_impulse(
-                        vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, nz, fn, c, prm)
-                    vel[i, 0] += jx * inv_m
-                    vel[i, 1] += jy * inv_m
-                    vel[i, 2] += jz * inv_m
-                    if SPIN:
-                        spin[i, 0] += qx * inv_i
-                        spin[i, 1] += qy * inv_i
-                        spin[i, 2] += qz * inv_i
-                if ROLLING and not wall:
-                    vn = vel[i, 0] * nx + vel[i, 1] * ny + vel[i, 2] * nz
-                    jx, jy, jz = rolling(vel[i, 0] - vn * nx, vel[i, 1] - vn * ny,
-                                         vel[i, 2] - vn * nz, prm.rolling_cap * fn, prm.mass)
-                    vel[i, 0] += jx * inv_m
-                    vel[i, 1] += jy * inv_m
-                    vel[i, 2] += jz * inv_m
+                if SPIN:
+                    wx = spin[i, 0]
+                    wy = spin[i, 1]
+                    wz = spin[i, 2]
+                jx, jy, jz, qx, qy, qz = contact_impulse(
+                    vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2],
+                    abs(nf[k, 3]), c, prm)
+                vel[i, 0] += jx * inv_m
+                vel[i, 1] += jy * inv_m
+                vel[i, 2] += jz * inv_m
+                if SPIN:
+                    spin[i, 0] += qx * inv_i
+                    spin[i, 1] += qy * inv_i
+                    spin[i, 2] += qz * inv_i
 
     return apply_impulses

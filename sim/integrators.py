@@ -91,6 +91,13 @@ KERNEL_SOURCE_DIGEST = _kernel_source_digest()
 #: a·b + c rounded once: as accurate or more, and no assumptions about NaN,
 #: so the instability checks still see NaN).
 STEP_FASTMATH = {"contract"}
+#: Division as IEEE 754 defines it (x/0 = ±inf or NaN) instead of numba's
+#: default Python model, which tests every divisor for zero and would raise
+#: ZeroDivisionError: the test is a branch in every contact that stops LLVM
+#: from if-converting and vectorising the loops. No divisor in the step loop
+#: can be zero in a sound state (each is guarded or strictly positive), and
+#: in an unsound one the inf or NaN reaches :func:`_check`, which reports it.
+STEP_ERROR_MODEL = "numpy"
 
 # The step loops are compiled without numba's reference counting (_nrt=False):
 # they allocate nothing (a compile error if they ever did) and only index
@@ -273,7 +280,7 @@ def make_advance(laws: Laws, integrator: str):
 
     if integrator == "verlet":
 
-        @nb.njit(cache=True, fastmath=STEP_FASTMATH, _nrt=False)
+        @nb.njit(cache=True, fastmath=STEP_FASTMATH, error_model=STEP_ERROR_MODEL, _nrt=False)
         def advance(x, w, t, n_steps, prm, ws, limits):
             if SOURCE < 0:   # never true: ties the cached kernel to its sources
                 return t
@@ -323,7 +330,7 @@ def make_advance(laws: Laws, integrator: str):
     C0, C1, C2, C3, C4, C5 = GEAR2_CORRECTOR
     D0, D1, D2, D3, D4, D5 = GEAR1_CORRECTOR
 
-    @nb.njit(cache=True, fastmath=STEP_FASTMATH, _nrt=False)
+    @nb.njit(cache=True, fastmath=STEP_FASTMATH, error_model=STEP_ERROR_MODEL, _nrt=False)
     def advance(x, w, t, n_steps, prm, ws, limits):
         if SOURCE < 0:   # never true: ties the cached kernel to its sources
             return t

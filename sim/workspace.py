@@ -44,8 +44,12 @@ class Workspace(NamedTuple):
     contact_ij : (P, 2) int64; contact_nf : (P, 4) float
         The sphere–sphere contacts of the last force evaluation, for the
         impulse pass: (i, j) and (n_x, n_y, n_z, F_n), n from j to i.
-    bottom_i, wall_i : (N,) int64; bottom_nf, wall_nf : (N, 4) float
-        The same for the sphere–bottom and sphere–wall contacts.
+    bottom_i, wall_i : (N,) int64; bottom_nf : (4, N) float; wall_nf : (N, 4) float
+        The same for the sphere–bottom and sphere–wall contacts (the bottom's
+        by rows, so that the impulse pass's loop over them vectorises).
+    bottom_uw : (6, N) float
+        The impulse pass's copy of the velocities and spins of the spheres
+        on the bottom, by rows (see :func:`sim.impulses.make_impulse_pass`).
     n_recorded : (3,) int64
         How many contacts of each kind were recorded (pairs, bottom, wall).
     """
@@ -67,6 +71,7 @@ class Workspace(NamedTuple):
     contact_nf: np.ndarray
     bottom_i: np.ndarray
     bottom_nf: np.ndarray
+    bottom_uw: np.ndarray
     wall_i: np.ndarray
     wall_nf: np.ndarray
     n_recorded: np.ndarray
@@ -92,7 +97,8 @@ def make_workspace(n: int, seed: int) -> Workspace:
         contact_ij=np.zeros((pairs, 2), dtype=np.int64),
         contact_nf=np.zeros((pairs, 4)),
         bottom_i=np.zeros(n, dtype=np.int64),
-        bottom_nf=np.zeros((n, 4)),
+        bottom_nf=np.zeros((4, n)),
+        bottom_uw=np.zeros((6, n)),
         wall_i=np.zeros(n, dtype=np.int64),
         wall_nf=np.zeros((n, 4)),
         n_recorded=np.zeros(3, dtype=np.int64),
