@@ -1,0 +1,370 @@
+"""Mutation testing of the DEM kernel: plant one-line bugs in sim/, see which tests catch them.
+
+Why not mutmut: mutmut 3 (3.8.1 here) never mutates a decorated function
+(``mutmut/mutation/file_mutation.py``: "ignore decorated functions"), and
+every line of physics in ``sim/`` lives in an ``@nb.njit`` function, so it
+would mutate only the Python around the kernel. This script applies each
+mutation below as a text patch to a private copy of the repository, runs the
+simulator's tests there with ``pytest -x -q`` and records which test failed
+first (killed) or that all passed (survived).
+
+Each mutant is a list of (file, old text, new text) edits, every occurrence
+of ``old`` replaced; a mutant whose ``old`` text is not in the file (the
+kernel was rewritten) is reported as "n/a", not as survived. The unmutated
+copy must pass first. Each mutant recompiles the kernels (the source digest
+in ``sim.integrators`` keys numba's cache), so a mutant costs a full compile.
+
+Usage (from the repository root)::
+
+    PYTHONPATH=$PWD python tools/mutation.py                      # all mutants, all sim tests
+    PYTHONPATH=$PWD python tools/mutation.py --tests main         # only the tests main had
+    PYTHONPATH=$PWD python tools/mutation.py --only planted --jobs 2 --out runs/mutation.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The simulator's tests as main had them (issue 12's "before"), fastest killers first.
+MAIN_TESTS = (
+    "tests/test_sim_integrators.py",
+    "tests/test_sim_neighbours.py",
+    "tests/test_sim_contacts.py",
+    "tests/test_sim_mechanics.py",
+    "tests/test_sim_dish.py",
+    "tests/test_sim_protocol.py",
+    "tests/test_sim_scene.py",
+    "tests/test_sim_cli.py",
+)
+#: The tests issue 12 added (run first in "all": they are short and aimed at single terms).
+NEW_TESTS = (
+    "tests/test_sim_closed_forms.py",
+    "tests/test_sim_convergence.py",
+)
+
+
+@dataclass(frozen=True)
+class Mutant:
+    name: str
+    group: str                      # "planted" (issue 12's list) or the module it hits
+    edits: tuple[tuple[str, str, str], ...]
+    why: str = ""
+
+
+def m(name, group, *edits, why=""):
+    return Mutant(name, group, tuple(edits), why)
+
+
+C, F, I, G, N, S = ("sim/contacts.py", "sim/forces.py", "sim/impulses.py", "sim/integrators.py",
+                    "sim/neighbours.py", "sim/simulate.py")
+
+MUTANTS = (
+    # -- the planted bugs of issue 12 -------------------------------------------------
+    m("rolling friction removed", "planted",
+      (F, "if ROLLING:", "if False:"),
+      (I, "if ROLLING and j == BOTTOM_CONTACT:", "if False:"),
+      why="Eq. (4) gone from both the force and the impulse path"),
+    m("Gear c0 3/16 -> 3/20", "planted", (G, "3.0 / 16.0", "3.0 / 20.0")),
+    m("bowl normal flipped", "planted",
+      (F, "nx = -2.0 * a * x * inv", "nx = 2.0 * a * x * inv"),
+      (F, "ny = -2.0 * a * y * inv", "ny = 2.0 * a * y * inv")),
+    m("spin impulse on j wrong sign", "planted",
+      (I, "spin[j, 0] += qx * inv_i", "spin[j, 0] -= qx * inv_i"),
+      (I, "spin[j, 1] += qy * inv_i", "spin[j, 1] -= qy * inv_i"),
+      (I, "spin[j, 2] += qz * inv_i", "spin[j, 2] -= qz * inv_i")),
+    # -- contact laws (sim/contacts.py) -------------------------------------------------
+    m("normal damping sign", "contacts",
+      (C, "youngs * overlap - gamma_n * approach_speed", "youngs * overlap + gamma_n * approach_speed")),
+    m("Hertz exponent 5/2", "contacts",
+      (C, "root * (youngs * overlap -", "root * (youngs * overlap * overlap / 2.54e-5 -")),
+    m("normal force never clipped", "contacts", (C, "if clip and f < 0.0:", "if False:")),
+    m("Coulomb cap doubled", "contacts",
+      (C, "cap = mu_s * abs(normal_magnitude)", "cap = 2.0 * mu_s * abs(normal_magnitude)")),
+    m("Coulomb/viscous branch test inverted", "contacts",
+      (C, "if gamma_s * gamma_s * slip2 <= cap * cap:", "if gamma_s * gamma_s * slip2 >= cap * cap:")),
+    m("rolling force (force path) pushes", "contacts",
+      (C, "scale = -magnitude / math.sqrt(speed2)", "scale = magnitude / math.sqrt(speed2)")),
+    m("implicit viscous coefficient doubled response", "contacts",
+      (C, "gamma / (1.0 + gamma * inverse_mass * response_time)",
+          "gamma / (1.0 + 2.0 * gamma * inverse_mass * response_time)")),
+    # -- the force kernel (sim/forces.py) -------------------------------------------------
+    m("boundary slip: spin term sign", "forces",
+      (F, "sx += r * (ny * omega[i, 2] - nz * omega[i, 1])", "sx -= r * (ny * omega[i, 2] - nz * omega[i, 1])"),
+      (F, "sy += r * (nz * omega[i, 0] - nx * omega[i, 2])", "sy -= r * (nz * omega[i, 0] - nx * omega[i, 2])"),
+      (F, "sz += r * (nx * omega[i, 1] - ny * omega[i, 0])", "sz -= r * (nx * omega[i, 1] - ny * omega[i, 0])")),
+    m("boundary torque sign", "forces",
+      (F, "torque[i, 0] -= r * (ny * fz - nz * fy)", "torque[i, 0] += r * (ny * fz - nz * fy)"),
+      (F, "torque[i, 1] -= r * (nz * fx - nx * fz)", "torque[i, 1] += r * (nz * fx - nx * fz)"),
+      (F, "torque[i, 2] -= r * (nx * fy - ny * fx)", "torque[i, 2] += r * (nx * fy - ny * fx)")),
+    m("pair torque on j wrong sign (force path)", "forces",
+      (F, "torque[j, 0] += qx", "torque[j, 0] -= qx"),
+      (F, "torque[j, 1] += qy", "torque[j, 1] -= qy"),
+      (F, "torque[j, 2] += qz", "torque[j, 2] -= qz")),
+    m("pair slip uses ω_i − ω_j (force path)", "forces",
+      (F, "wx = omega[i, 0] + omega[j, 0]", "wx = omega[i, 0] - omega[j, 0]"),
+      (F, "wy = omega[i, 1] + omega[j, 1]", "wy = omega[i, 1] - omega[j, 1]"),
+      (F, "wz = omega[i, 2] + omega[j, 2]", "wz = omega[i, 2] - omega[j, 2]")),
+    m("pair force on j: z not reversed", "forces", (F, "force[j, 2] -= fz", "force[j, 2] += fz")),
+    m("drive turns clockwise", "forces",
+      (F, "m * p[P_DRIVE_ACC] * math.sin(phase)", "-m * p[P_DRIVE_ACC] * math.sin(phase)")),
+    m("drive x amplitude halved", "forces",
+      (F, "m * p[P_DRIVE_ACC] * math.cos(phase)", "0.5 * m * p[P_DRIVE_ACC] * math.cos(phase)")),
+    m("bowl height sign in the gap", "forces",
+      (F, "gap = (z - a * (x * x + y * y) - q) * inv", "gap = (z + a * (x * x + y * y) - q) * inv")),
+    m("bowl normal: wrong second-order term", "forces",
+      (F, "inv = 1.0 - 2.0 * a * a * (x * x + y * y)", "inv = 1.0 - 4.0 * a * a * (x * x + y * y)"),
+      why="changes n by ~s²/2 ≤ 8e-6: a near-equivalent mutant"),
+    m("wall half a radius further out", "forces",
+      (F, "overlap = r - (p[P_DISH_RADIUS] - rho)", "overlap = 0.5 * r - (p[P_DISH_RADIUS] - rho)")),
+    m("wall normal flipped", "forces",
+      (F, "i, overlap, -x * inv_rho, -y * inv_rho, 0.0, vel", "i, overlap, x * inv_rho, y * inv_rho, 0.0, vel")),
+    m("rolling friction (force path) includes the normal velocity", "forces",
+      (F, "vel[i, 0] - vn * nx, vel[i, 1] - vn * ny, vel[i, 2] - vn * nz,", "vel[i, 0], vel[i, 1], vel[i, 2],")),
+    m("pair contacts below 0.95 diameter ignored", "forces",
+      (F, "if d2 >= d2max or d2 == 0.0:", "if d2 >= 0.9 * d2max or d2 == 0.0:")),
+    m("gravity 10 % weak", "forces", (F, "bz += m * p[P_GZ]", "bz += 0.9 * m * p[P_GZ]")),
+    m("roughness biased upward", "forces",
+      (F, "q = p[P_ROUGHNESS] * rng_uniform(rng)", "q = p[P_ROUGHNESS] * (1.0 + rng_uniform(rng))"),
+      why="the bottom 10 µm higher on average"),
+    # -- friction impulses (sim/impulses.py) ------------------------------------------------
+    m("pair and wall impulse coefficients swapped", "impulses",
+      (I, "c = p[P_IMPULSE_PAIR] if j >= 0 else p[P_IMPULSE_WALL]",
+          "c = p[P_IMPULSE_WALL] if j >= 0 else p[P_IMPULSE_PAIR]")),
+    m("impulse Coulomb cap doubled", "impulses",
+      (I, "cap = p[P_MU_S] * fn * dt", "cap = 2.0 * p[P_MU_S] * fn * dt")),
+    m("impulse slip: spin term sign", "impulses",
+      (I, "sx = ux - un * nx + r * (ny * wz - nz * wy)", "sx = ux - un * nx - r * (ny * wz - nz * wy)"),
+      (I, "sy = uy - un * ny + r * (nz * wx - nx * wz)", "sy = uy - un * ny - r * (nz * wx - nx * wz)"),
+      (I, "sz = uz - un * nz + r * (nx * wy - ny * wx)", "sz = uz - un * nz - r * (nx * wy - ny * wx)")),
+    m("impulse slip uses ω_i − ω_j", "impulses",
+      (I, "wx += spin[j, 0]", "wx -= spin[j, 0]"),
+      (I, "wy += spin[j, 1]", "wy -= spin[j, 1]"),
+      (I, "wz += spin[j, 2]", "wz -= spin[j, 2]")),
+    m("spin impulse on i wrong sign", "impulses",
+      (I, "spin[i, 0] += qx * inv_i", "spin[i, 0] -= qx * inv_i"),
+      (I, "spin[i, 1] += qy * inv_i", "spin[i, 1] -= qy * inv_i"),
+      (I, "spin[i, 2] += qz * inv_i", "spin[i, 2] -= qz * inv_i")),
+    m("velocity impulse on j wrong sign", "impulses",
+      (I, "vel[j, 0] -= jx * inv_m", "vel[j, 0] += jx * inv_m"),
+      (I, "vel[j, 1] -= jy * inv_m", "vel[j, 1] += jy * inv_m"),
+      (I, "vel[j, 2] -= jz * inv_m", "vel[j, 2] += jz * inv_m")),
+    m("rolling impulse may reverse the sphere", "impulses",
+      (I, "magnitude = min(p[P_ROLL] * fn * dt, mass * speed)", "magnitude = p[P_ROLL] * fn * dt")),
+    m("rolling impulse halved", "impulses",
+      (I, "min(p[P_ROLL] * fn * dt,", "min(0.5 * p[P_ROLL] * fn * dt,")),
+    # -- the integrators (sim/integrators.py) ------------------------------------------------
+    m("Gear c1 251/360 -> 251/300", "integrators", (G, "251.0 / 360.0", "251.0 / 300.0")),
+    m("Gear first-order d0 95/288 -> 95/250", "integrators", (G, "95.0 / 288.0", "95.0 / 250.0")),
+    m("Gear predictor: wrong Pascal coefficient", "integrators",
+      (G, "z[1, j] = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 5.0 * z5",
+          "z[1, j] = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 4.0 * z5")),
+    m("Gear force scale 1 % off", "integrators",
+      (G, "acc_scale = 0.5 * dt * dt / p[P_MASS]", "acc_scale = 0.505 * dt * dt / p[P_MASS]")),
+    m("Verlet drift adds the acceleration twice", "integrators",
+      (G, "pf[j] += dt * vf[j]", "pf[j] += dt * vf[j] + half * dt * af[j]")),
+    # -- the pair list (sim/neighbours.py, the refresh in sim/integrators.py) -----------------
+    m("pair list rebuilt only after a whole skin", "neighbours",
+      (G, "if moved > half_skin2:", "if moved > 4.0 * half_skin2:")),
+    m("cells half the cutoff wide", "neighbours",
+      (N, "ncx = max(int((xmax - xmin) / cutoff), 1)", "ncx = max(int(2.0 * (xmax - xmin) / cutoff), 1)"),
+      (N, "wx = max((xmax - xmin) / ncx, cutoff)", "wx = max((xmax - xmin) / ncx, 0.5 * cutoff)")),
+    # -- parameters derived from the scene (sim/simulate.py) ----------------------------------
+    m("pair slip mobility counts one sphere", "parameters",
+      (S, "k_pair = 2.0 * (1.0 / m + spin_part)", "k_pair = (1.0 / m + spin_part)")),
+    m("rolling coefficient mu_r / 2r_p", "parameters",
+      (S, "p[P_ROLL] = c.mu_r / r", "p[P_ROLL] = c.mu_r / (2.0 * r)")),
+    m("tilt tips gravity the other way", "parameters",
+      (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
+)
+
+
+@dataclass
+class Result:
+    name: str
+    group: str
+    status: str                 # killed | survived | timeout | error | n/a
+    killed_by: str = ""
+    seconds: float = 0.0
+    detail: str = ""
+    edits: list = field(default_factory=list)
+
+
+_FAILED = re.compile(r"^(?:FAILED|ERROR) (\S+)", re.M)
+
+
+def _copy_repo(dest: Path) -> None:
+    ignore = shutil.ignore_patterns(".git", "runs", "__pycache__", "*.pyc", ".pytest_cache",
+                                    "mutants", "*.h5", "*.mp4")
+    for name in ("sim", "tests", "replicate", "analysis", "vision", "data", "pyproject.toml"):
+        src = ROOT / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=ignore)
+        elif src.exists():
+            shutil.copy2(src, dest / name)
+
+
+def _apply(copy: Path, mutant: Mutant) -> str | None:
+    """Apply the edits; the first edit whose text is missing, or None."""
+    for path, old, new in mutant.edits:
+        target = copy / path
+        text = target.read_text()
+        if old not in text:
+            return f"{path}: {old!r} not found"
+        target.write_text(text.replace(old, new))
+    return None
+
+
+def _restore(copy: Path, mutant: Mutant) -> None:
+    for path in {p for p, _, _ in mutant.edits}:
+        shutil.copy2(ROOT / path, copy / path)
+
+
+def _pytest(copy: Path, tests: tuple[str, ...], timeout: float) -> tuple[int | None, str, float]:
+    env = dict(os.environ, PYTHONPATH=str(copy), MPLBACKEND="Agg",
+               NUMBA_CACHE_DIR=str(copy / ".numba_cache"), PYTHONDONTWRITEBYTECODE="1")
+    start = time.perf_counter()
+    try:
+        done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+                               "-W", "ignore", *tests], cwd=copy, env=env, capture_output=True,
+                              text=True, timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        out = (exc.stdout or b"").decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+        return None, out, time.perf_counter() - start
+    return done.returncode, done.stdout + done.stderr, time.perf_counter() - start
+
+
+def run_mutant(copy: Path, mutant: Mutant, tests: tuple[str, ...], timeout: float) -> Result:
+    result = Result(mutant.name, mutant.group, "n/a", edits=[list(e) for e in mutant.edits])
+    missing = _apply(copy, mutant)
+    try:
+        if missing:
+            result.detail = missing
+            return result
+        code, out, seconds = _pytest(copy, tests, timeout)
+        result.seconds = round(seconds, 1)
+        failed = _FAILED.findall(out)
+        if code is None:
+            result.status, result.detail = "timeout", f"no verdict in {timeout:.0f} s"
+        elif code == 0:
+            result.status = "survived"
+        elif code == 1:
+            result.status = "killed"
+            result.killed_by = failed[0] if failed else "?"
+        else:      # collection or compile error: the mutant broke the build, it cannot ship
+            result.status = "killed"
+            result.killed_by = failed[0] if failed else f"pytest exit {code}"
+            result.detail = out.strip().splitlines()[-1] if out.strip() else ""
+    finally:
+        _restore(copy, mutant)
+    return result
+
+
+def select(only: str | None) -> list[Mutant]:
+    if not only:
+        return list(MUTANTS)
+    keys = [k.strip() for k in only.split(",") if k.strip()]
+    chosen = [mu for mu in MUTANTS if mu.group in keys or mu.name in keys]
+    if not chosen:
+        groups = sorted({mu.group for mu in MUTANTS})
+        raise SystemExit(f"--only {only!r} matches no mutant: use a group ({', '.join(groups)}) or a name")
+    return chosen
+
+
+def summary(results: list[Result]) -> str:
+    applicable = [r for r in results if r.status != "n/a"]
+    killed = [r for r in applicable if r.status in ("killed", "timeout")]
+    lines = [f"{'mutant':58s} {'status':9s} {'s':>6s}  first failing test"]
+    for r in results:
+        lines.append(f"{r.name[:58]:58s} {r.status:9s} {r.seconds:6.0f}  {r.killed_by or r.detail}")
+    score = len(killed) / len(applicable) if applicable else float("nan")
+    lines.append(f"score: {len(killed)}/{len(applicable)} killed = {score:.0%} "
+                 f"(timeouts count as killed; {len(results) - len(applicable)} n/a)")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tests", default="all",
+                        help="'all' (main's sim tests and the new ones), 'main', 'new', or test paths "
+                             "separated by commas")
+    parser.add_argument("--only", default=None, help="mutant groups or names, comma-separated")
+    parser.add_argument("--jobs", type=int, default=1, help="mutants run at once (one repo copy each)")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per mutant")
+    parser.add_argument("--out", default=None, help="write the results as JSON here")
+    parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--skip-baseline", action="store_true",
+                        help="do not check that the unmutated copy passes first")
+    args = parser.parse_args(argv)
+    mutants = select(args.only)
+    if args.list:
+        for mu in mutants:
+            print(f"{mu.group:12s} {mu.name}")
+        return 0
+    if args.tests == "all":
+        tests = NEW_TESTS + MAIN_TESTS
+    elif args.tests == "main":
+        tests = MAIN_TESTS
+    elif args.tests == "new":
+        tests = NEW_TESTS
+    else:
+        tests = tuple(t for t in args.tests.split(",") if t)
+    tests = tuple(t for t in tests if (ROOT / t).exists())
+    if not tests:
+        raise SystemExit("--tests: none of the test files exist")
+    if args.jobs < 1:
+        raise SystemExit(f"--jobs = {args.jobs}: must be >= 1")
+
+    with tempfile.TemporaryDirectory(prefix="mutation-") as tmp:
+        copies = []
+        for k in range(min(args.jobs, len(mutants))):
+            copy = Path(tmp) / f"w{k}"
+            copy.mkdir()
+            _copy_repo(copy)
+            copies.append(copy)
+        if not args.skip_baseline:
+            code, out, seconds = _pytest(copies[0], tests, args.timeout)
+            print(f"baseline (unmutated): exit {code} in {seconds:.0f} s", flush=True)
+            if code != 0:
+                print(out[-3000:])
+                raise SystemExit("the unmutated tests do not pass: fix them before mutating")
+        free = list(copies)
+        results: list[Result | None] = [None] * len(mutants)
+
+        def work(index: int) -> None:
+            copy = free.pop()
+            try:
+                r = run_mutant(copy, mutants[index], tests, args.timeout)
+                results[index] = r
+                print(f"[{sum(x is not None for x in results)}/{len(mutants)}] {r.status:8s} "
+                      f"{r.seconds:5.0f} s  {r.name}  {r.killed_by or r.detail}", flush=True)
+            finally:
+                free.append(copy)
+
+        with ThreadPoolExecutor(max_workers=len(copies)) as pool:
+            list(pool.map(work, range(len(mutants))))
+    print()
+    print(f"tests: {', '.join(tests)}")
+    print(summary(results))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"tests": list(tests), "results": [asdict(r) for r in results]}, indent=1))
+        print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
