@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 
-SUBVERBS = ("sim", "track", "accuracy")
+SUBVERBS = ("sim", "track", "accuracy", "peers")
 
 
 def add_parser(subparsers) -> None:
