@@ -311,9 +311,10 @@ def listed_pairs(sim):
 
     The one place these tests read the kernel's work space: the list lives
     in ``pair_i``, ``pair_j`` and ``n_pairs`` on the simulation or on its
-    ``workspace``.
+    work space (``work`` or ``workspace``).
     """
-    holder = sim if hasattr(sim, "pair_i") else sim.workspace
+    holders = (sim, getattr(sim, "work", None), getattr(sim, "workspace", None))
+    holder = next(h for h in holders if h is not None and hasattr(h, "pair_i"))
     count = int(np.asarray(holder.n_pairs).ravel()[0])
     i = np.asarray(holder.pair_i)[:count]
     j = np.asarray(holder.pair_j)[:count]

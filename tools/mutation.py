@@ -62,10 +62,63 @@ class Mutant:
     group: str                      # "planted" (issue 12's list) or the module it hits
     edits: tuple[tuple[str, str, str], ...]
     why: str = ""
+    hint: str = ""                  # pytest -k expression of the tests to try first
 
 
-def m(name, group, *edits, why=""):
-    return Mutant(name, group, tuple(edits), why)
+def m(name, group, *edits, why="", hint=""):
+    return Mutant(name, group, tuple(edits), why, hint)
+
+
+#: The tests each mutant is tried against first (pytest -k), an ordering only:
+#: every mutant that survives them meets all the other tests. Without it each
+#: mutant would compile every kernel of the suite before reaching the test
+#: aimed at its line (a compile is most of a mutant's cost).
+HINTS = {
+    "rolling friction removed": "rolling_sphere",
+    "Gear c0 3/16 -> 3/20": "gear6_is_fifth",
+    "bowl normal flipped": "bowl",
+    "spin impulse on j wrong sign": "grazing or angular",
+    "normal damping sign": "restitution",
+    "Hertz exponent 5/2": "restitution or static_overlap",
+    "normal force never clipped": "restitution",
+    "Coulomb cap doubled": "grazing or sliding",
+    "Coulomb/viscous branch test inverted": "implicit and (grazing or rolling_sphere)",
+    "rolling force (force path) pushes": "rolling_sphere and implicit",
+    "implicit viscous coefficient doubled response": "implicit",
+    "boundary slip: spin term sign": "implicit and (rolling_sphere or bowl)",
+    "boundary torque sign": "implicit and (rolling_sphere or bowl)",
+    "pair torque on j wrong sign (force path)": "grazing and implicit",
+    "pair slip uses ω_i − ω_j (force path)": "grazing and implicit",
+    "pair force on j: z not reversed": "angular",
+    "drive turns clockwise": "orbit",
+    "drive x amplitude halved": "orbit",
+    "bowl height sign in the gap": "bowl",
+    "bowl normal: wrong second-order term": "bowl",
+    "wall half a radius further out": "wall_impact or orbit",
+    "wall normal flipped": "wall_impact",
+    "rolling friction (force path) includes the normal velocity": "rolling_sphere and implicit",
+    "pair contacts below 0.95 diameter ignored": "restitution or grazing",
+    "gravity 10 % weak": "static_overlap",
+    "roughness biased upward": "steady_orbit or dense",
+    "pair and wall impulse coefficients swapped": "grazing or five_sevenths or angular",
+    "impulse Coulomb cap doubled": "grazing",
+    "impulse slip: spin term sign": "five_sevenths or rolling_sphere",
+    "impulse slip uses ω_i − ω_j": "grazing or angular",
+    "spin impulse on i wrong sign": "grazing or angular",
+    "velocity impulse on j wrong sign": "grazing or angular",
+    "rolling impulse may reverse the sphere": "rolling",
+    "rolling impulse halved": "rolling_sphere",
+    "Gear c1 251/360 -> 251/300": "gear6",
+    "Gear first-order d0 95/288 -> 95/250": "gear6",
+    "Gear predictor: wrong Pascal coefficient": "gear6",
+    "Gear force scale 1 % off": "gear6",
+    "Verlet drift adds the acceleration twice": "verlet",
+    "pair list rebuilt only after a whole skin": "pair_list",
+    "cells half the cutoff wide": "cell_list or pair_list",
+    "pair slip mobility counts one sphere": "grazing or angular or monotone",
+    "rolling coefficient mu_r / 2r_p": "rolling_sphere",
+    "tilt tips gravity the other way": "tilted",
+}
 
 
 C, F, I, G, N, S = ("sim/contacts.py", "sim/forces.py", "sim/impulses.py", "sim/integrators.py",
@@ -189,6 +242,7 @@ MUTANTS = (
     m("tilt tips gravity the other way", "parameters",
       (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
 )
+MUTANTS = tuple(Mutant(mu.name, mu.group, mu.edits, mu.why, HINTS.get(mu.name, "")) for mu in MUTANTS)
 
 
 @dataclass
@@ -232,13 +286,15 @@ def _restore(copy: Path, mutant: Mutant) -> None:
         shutil.copy2(ROOT / path, copy / path)
 
 
-def _pytest(copy: Path, tests: tuple[str, ...], timeout: float) -> tuple[int | None, str, float]:
+def _pytest(copy: Path, tests: tuple[str, ...], timeout: float,
+            select: str | None = None) -> tuple[int | None, str, float]:
     env = dict(os.environ, PYTHONPATH=str(copy), MPLBACKEND="Agg",
                NUMBA_CACHE_DIR=str(copy / ".numba_cache"), PYTHONDONTWRITEBYTECODE="1")
     start = time.perf_counter()
     try:
+        chosen = ["-k", select] if select else []
         done = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-                               "-W", "ignore", *tests], cwd=copy, env=env, capture_output=True,
+                               "-W", "ignore", *chosen, *tests], cwd=copy, env=env, capture_output=True,
                               text=True, timeout=timeout)
     except subprocess.TimeoutExpired as exc:
         out = (exc.stdout or b"").decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
@@ -253,7 +309,16 @@ def run_mutant(copy: Path, mutant: Mutant, tests: tuple[str, ...], timeout: floa
         if missing:
             result.detail = missing
             return result
-        code, out, seconds = _pytest(copy, tests, timeout)
+        seconds = 0.0
+        code = 5                                   # pytest: no tests collected
+        if mutant.hint:
+            code, out, seconds = _pytest(copy, tests, timeout, mutant.hint)
+        if code in (0, 5):                         # the hinted tests did not kill it: all the others
+            code, out, rest = _pytest(copy, tests, max(timeout - seconds, 1.0),
+                                      f"not ({mutant.hint})" if mutant.hint else None)
+            seconds += rest
+            if code == 5:
+                code = 0
         result.seconds = round(seconds, 1)
         failed = _FAILED.findall(out)
         if code is None:
@@ -263,6 +328,8 @@ def run_mutant(copy: Path, mutant: Mutant, tests: tuple[str, ...], timeout: floa
         elif code == 1:
             result.status = "killed"
             result.killed_by = failed[0] if failed else "?"
+            reasons = re.findall(r"^E +(.+)$", out, re.M)
+            result.detail = reasons[0][:160] if reasons else ""
         else:      # collection or compile error: the mutant broke the build, it cannot ship
             result.status = "killed"
             result.killed_by = failed[0] if failed else f"pytest exit {code}"
