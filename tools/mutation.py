@@ -9,8 +9,11 @@ simulator's tests there with ``pytest -x -q`` and records which test failed
 first (killed) or that all passed (survived).
 
 Each mutant is a list of (file, old text, new text) edits, every occurrence
-of ``old`` replaced; a mutant whose ``old`` text is not in the file (the
-kernel was rewritten) is reported as "n/a", not as survived. The unmutated
+of ``old`` replaced. The kernel was rewritten while these were written
+(issue 12, part 1), so a mutant may carry a second spelling of the same bug
+for the rewritten kernel (``alt``); the first spelling whose texts are all
+found is applied, and a mutant with none found is reported as "n/a", not as
+survived. The unmutated
 copy must pass first. Each mutant recompiles the kernels (the source digest
 in ``sim.integrators`` keys numba's cache), so a mutant costs a full compile.
 
@@ -63,10 +66,11 @@ class Mutant:
     edits: tuple[tuple[str, str, str], ...]
     why: str = ""
     hint: str = ""                  # pytest -k expression of the tests to try first
+    alt: tuple[tuple[str, str, str], ...] = ()   # the same bug in the rewritten kernel
 
 
-def m(name, group, *edits, why="", hint=""):
-    return Mutant(name, group, tuple(edits), why, hint)
+def m(name, group, *edits, why="", hint="", alt=()):
+    return Mutant(name, group, tuple(edits), why, hint, tuple(alt))
 
 
 #: The tests each mutant is tried against first (pytest -k), an ordering only:
@@ -121,8 +125,8 @@ HINTS = {
 }
 
 
-C, F, I, G, N, S = ("sim/contacts.py", "sim/forces.py", "sim/impulses.py", "sim/integrators.py",
-                    "sim/neighbours.py", "sim/simulate.py")
+C, F, I, G, N, S, L = ("sim/contacts.py", "sim/forces.py", "sim/impulses.py", "sim/integrators.py",
+                       "sim/neighbours.py", "sim/simulate.py", "sim/laws.py")
 
 MUTANTS = (
     # -- the planted bugs of issue 12 -------------------------------------------------
@@ -242,7 +246,66 @@ MUTANTS = (
     m("tilt tips gravity the other way", "parameters",
       (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
 )
-MUTANTS = tuple(Mutant(mu.name, mu.group, mu.edits, mu.why, HINTS.get(mu.name, "")) for mu in MUTANTS)
+#: The same bugs spelled for the rewritten kernel (sim.laws, NamedTuple parameters, one
+#: contact path). Where the rewrite merged two code paths into one (the slip of pairs and
+#: boundaries, forces and impulses, is one function now), only one of the two old
+#: mutants has a spelling here; the other is n/a there.
+ALT = {
+    "bowl normal flipped": [(L, "return (-2.0 * bowl * x * inv, -2.0 * bowl * y * inv, inv,",
+                             "return (2.0 * bowl * x * inv, 2.0 * bowl * y * inv, inv,")],
+    "Hertz exponent 5/2": [(C, "* (youngs * overlap -", "* (youngs * overlap * overlap / 2.54e-5 -")],
+    "normal force never clipped": [(C, "if f < 0.0:", "if False:")],
+    "boundary torque sign": [(F, "qx = -r * (ny * tz - nz * ty)", "qx = r * (ny * tz - nz * ty)"),
+                             (F, "qy = -r * (nz * tx - nx * tz)", "qy = r * (nz * tx - nx * tz)"),
+                             (F, "qz = -r * (nx * ty - ny * tx)", "qz = r * (nx * ty - ny * tx)")],
+    "pair torque on j wrong sign (force path)": [
+        (F, "ws.torque[j, 0] += qx", "ws.torque[j, 0] -= qx"),
+        (F, "ws.torque[j, 1] += qy", "ws.torque[j, 1] -= qy"),
+        (F, "ws.torque[j, 2] += qz", "ws.torque[j, 2] -= qz")],
+    "pair force on j: z not reversed": [(F, "ws.force[j, 2] -= fz", "ws.force[j, 2] += fz")],
+    "drive turns clockwise": [(F, "m * prm.drive_acc * math.sin(phase)", "-m * prm.drive_acc * math.sin(phase)")],
+    "drive x amplitude halved": [(F, "m * prm.drive_acc * math.cos(phase)",
+                                  "0.5 * m * prm.drive_acc * math.cos(phase)")],
+    "bowl height sign in the gap": [(L, "(z - bowl * (x * x + y * y) - height) * inv",
+                                     "(z + bowl * (x * x + y * y) - height) * inv")],
+    "bowl normal: wrong second-order term": [(L, "inv = 1.0 - 2.0 * bowl * bowl * (x * x + y * y)",
+                                              "inv = 1.0 - 4.0 * bowl * bowl * (x * x + y * y)")],
+    "wall half a radius further out": [(F, "overlap = r - (prm.dish_radius - rho)",
+                                        "overlap = 0.5 * r - (prm.dish_radius - rho)")],
+    "wall normal flipped": [(F, "contact(i, WALL_CONTACT, -x * inv_rho, -y * inv_rho, 0.0,",
+                             "contact(i, WALL_CONTACT, x * inv_rho, y * inv_rho, 0.0,")],
+    "rolling friction (force path) includes the normal velocity": [
+        (F, "rolling(vel[i, 0] - un * nx, vel[i, 1] - un * ny,", "rolling(vel[i, 0], vel[i, 1],"),
+        (F, "vel[i, 2] - un * nz, fn, prm.roll", "vel[i, 2], fn, prm.roll")],
+    "gravity 10 % weak": [(F, "bz += m * prm.gz", "bz += 0.9 * m * prm.gz")],
+    "roughness biased upward": [(F, "q = prm.roughness * rng_uniform(ws.rng)",
+                                 "q = prm.roughness * (1.0 + rng_uniform(ws.rng))")],
+    "pair and wall impulse coefficients swapped": [
+        (I, "c = prm.impulse_pair if j >= 0 else prm.impulse_wall",
+            "c = prm.impulse_wall if j >= 0 else prm.impulse_pair")],
+    "impulse Coulomb cap doubled": [(I, "prm.shear_cap * fn)", "2.0 * prm.shear_cap * fn)")],
+    "impulse slip: spin term sign": [
+        (L, "ux - un * nx + radius * (ny * wz - nz * wy)", "ux - un * nx - radius * (ny * wz - nz * wy)"),
+        (L, "uy - un * ny + radius * (nz * wx - nx * wz)", "uy - un * ny - radius * (nz * wx - nx * wz)"),
+        (L, "uz - un * nz + radius * (nx * wy - ny * wx)", "uz - un * nz - radius * (nx * wy - ny * wx)")],
+    "impulse slip uses ω_i − ω_j": [(L, "wx += spin[j, 0]", "wx -= spin[j, 0]"),
+                                    (L, "wy += spin[j, 1]", "wy -= spin[j, 1]"),
+                                    (L, "wz += spin[j, 2]", "wz -= spin[j, 2]")],
+    "rolling impulse may reverse the sphere": [(C, "scale = -min(cap, mass * speed) / speed",
+                                                "scale = -cap / speed")],
+    "rolling impulse halved": [(I, "prm.rolling_cap * fn, prm.mass)", "0.5 * prm.rolling_cap * fn, prm.mass)")],
+    "Gear force scale 1 % off": [(G, "acc_scale = 0.5 * dt * dt / prm.mass",
+                                  "acc_scale = 0.505 * dt * dt / prm.mass")],
+    "pair list rebuilt only after a whole skin": [(G, "if moved > prm.half_skin2:",
+                                                   "if moved > 4.0 * prm.half_skin2:")],
+    "pair slip mobility counts one sphere": [(F, "return 2.0 * (1.0 / m + spin_part), 1.0 / m + spin_part",
+                                              "return (1.0 / m + spin_part), 1.0 / m + spin_part")],
+    "rolling coefficient mu_r / 2r_p": [(F, "roll=c.mu_r / r,", "roll=c.mu_r / (2.0 * r),"),
+                                        (I, "rolling_cap=c.mu_r / r * dt,", "rolling_cap=c.mu_r / (2.0 * r) * dt,")],
+    "tilt tips gravity the other way": [(F, "gx=d.gravity * math.sin(tilt),", "gx=-d.gravity * math.sin(tilt),")],
+}
+MUTANTS = tuple(Mutant(mu.name, mu.group, mu.edits, mu.why, HINTS.get(mu.name, ""),
+                       tuple(ALT.get(mu.name, ()))) for mu in MUTANTS)
 
 
 @dataclass
@@ -271,19 +334,27 @@ def _copy_repo(dest: Path) -> None:
 
 
 def _apply(copy: Path, mutant: Mutant) -> str | None:
-    """Apply the edits; the first edit whose text is missing, or None."""
-    for path, old, new in mutant.edits:
-        target = copy / path
-        text = target.read_text()
-        if old not in text:
-            return f"{path}: {old!r} not found"
-        target.write_text(text.replace(old, new))
-    return None
+    """Apply the first spelling of the mutant whose texts are all found; else say what is missing."""
+    missing = []
+    for edits in (mutant.edits, mutant.alt):
+        if not edits:
+            continue
+        absent = [f"{path}: {old!r}" for path, old, _ in edits
+                  if not (copy / path).exists() or old not in (copy / path).read_text()]
+        if absent:
+            missing.append(absent[0])
+            continue
+        for path, old, new in edits:
+            target = copy / path
+            target.write_text(target.read_text().replace(old, new))
+        return None
+    return "not found: " + "; ".join(missing)
 
 
 def _restore(copy: Path, mutant: Mutant) -> None:
-    for path in {p for p, _, _ in mutant.edits}:
-        shutil.copy2(ROOT / path, copy / path)
+    for path in {p for p, _, _ in (*mutant.edits, *mutant.alt)}:
+        if (ROOT / path).exists():
+            shutil.copy2(ROOT / path, copy / path)
 
 
 def _pytest(copy: Path, tests: tuple[str, ...], timeout: float,
@@ -304,6 +375,7 @@ def _pytest(copy: Path, tests: tuple[str, ...], timeout: float,
 
 def run_mutant(copy: Path, mutant: Mutant, tests: tuple[str, ...], timeout: float) -> Result:
     result = Result(mutant.name, mutant.group, "n/a", edits=[list(e) for e in mutant.edits])
+    # the spelling applied is recorded in _apply's choice: the first whose texts are found
     missing = _apply(copy, mutant)
     try:
         if missing:
