@@ -232,11 +232,12 @@ def test_angular_momentum_balance_in_an_oblique_spinning_impact(integrator, trea
     assert s.omega[0] - spin[0] == pytest.approx(s.omega[1] - spin[1], rel=1e-9, abs=1e-12)
 
 
-def _grazing_reference(pos, vel, duration):
+def _grazing_reference(pos, vel, duration, spin_z=(0.0, 0.0), gamma_s=GAMMA_S):
     """Final velocities (4,) and z spins (2,) of a planar two-sphere impact, by DOP853.
 
     Eqs. (2) (clipped) and (3) with torques (−r_p n) × F_s on both spheres,
-    written out independently of the kernel; rtol 1e-12.
+    written out independently of the kernel; rtol 1e-12. ``gamma_s`` is the
+    viscous coefficient of Eq. (3).
     """
 
     def rhs(t, y):
@@ -255,14 +256,14 @@ def _grazing_reference(pos, vel, duration):
         w = wi + wj
         slip = u - un * n + R_P * w * np.array([n[1], -n[0]])   # + r_p n × (ω_i + ω_j) ẑ
         speed = np.hypot(slip[0], slip[1])
-        shear = -slip / speed * min(MU_S * fn, GAMMA_S * speed) if speed > 0 else np.zeros(2)
+        shear = -slip / speed * min(MU_S * fn, gamma_s * speed) if speed > 0 else np.zeros(2)
         force = fn * n + shear
         torque = -R_P * (n[0] * shear[1] - n[1] * shear[0])
         out[4:6], out[6:8] = force / MASS, -force / MASS
         out[8] = out[9] = torque / INERTIA
         return out
 
-    y0 = np.r_[pos[0, :2], pos[1, :2], vel[0, :2], vel[1, :2], 0.0, 0.0]
+    y0 = np.r_[pos[0, :2], pos[1, :2], vel[0, :2], vel[1, :2], spin_z[0], spin_z[1]]
     sol = solve_ivp(rhs, (0.0, duration), y0, method="DOP853", rtol=1e-12, atol=1e-15, max_step=2e-5)
     return sol.y[4:8, -1], sol.y[8:10, -1]
 
@@ -301,6 +302,40 @@ def test_grazing_impact_spins_both_spheres_alike(grazing, integrator, treatment)
     assert s.omega[:, 2] == pytest.approx(w_ref, rel=1e-3)
     assert s.vel[:, :2].ravel() == pytest.approx(v_ref, abs=2e-5)
     assert np.abs(s.omega[:, :2]).max() < 1e-12 and np.abs(s.vel[:, 2]).max() < 1e-12   # planar
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+@pytest.mark.parametrize("treatment", TREATMENTS)
+def test_sticking_impact_of_spinning_spheres_matches_the_reference(integrator, treatment):
+    """A half-diameter offset impact of spinning spheres: the contact sticks, spins matter.
+
+    The slip r_p n × (ω_i + ω_j) sets the friction here (the spheres start
+    with ω_z = 30 and −10 rad/s). The impulse treatment integrates Eq. (3)
+    itself; the implicit one integrates Eq. (3) with the viscous coefficient
+    γ_s / (1 + γ_s k h), k = 2 (1/m + r_p²/I) (sim.contacts.implicit_viscous_coefficient,
+    derived there): each is compared with DOP853 on its own law.
+    """
+    b, v, spin_z, duration = 0.5, 0.1, (30.0, -10.0), 0.01
+    half = 0.5 * np.sqrt((2.0 * R_P + 2e-6) ** 2 - (2.0 * b * R_P) ** 2)
+    pos = np.array([[-half, b * R_P, 0.0], [half, -b * R_P, 0.0]])
+    vel = np.array([[0.5 * v, 0.0, 0.0], [-0.5 * v, 0.0, 0.0]])
+    gamma = GAMMA_S
+    if treatment == "implicit":
+        k = 2.0 * (1.0 / MASS + R_P**2 / INERTIA)
+        gamma = GAMMA_S / (1.0 + GAMMA_S * k * 1.0e-3)
+    v_ref, w_ref = _grazing_reference(pos, vel, duration, spin_z, gamma)
+    sc = Scene().replace(**{"run.n": 2, "run.integrator": integrator,
+                            "contact.shear_treatment": treatment, **FREE_SPACE})
+    spin = np.array([[0.0, 0.0, spin_z[0]], [0.0, 0.0, spin_z[1]]])
+    sim = Simulation(sc, State(pos, vel, spin))
+    sim.advance(round(duration / DT))
+    s = sim.state
+    assert abs(w_ref[0] - spin_z[0]) > 5.0           # friction changed the spins by −10.7 rad/s
+    # measured relative errors of the spin change: impulse 5.5e-6 (gear6), 2.9e-6
+    # (verlet); implicit 1.0e-4 (gear6), 5.3e-3 (verlet: the damping sees v(t + dt/2))
+    tolerance = 1e-4 if treatment == "impulse" else 1.5e-2
+    assert s.omega[:, 2] - spin_z == pytest.approx(w_ref - spin_z, rel=tolerance)
+    assert s.vel[:, :2].ravel() == pytest.approx(v_ref, abs=3e-4)   # measured ≤ 1.0e-4 m/s
 
 
 # -- the neighbour list during a dense swirled run -------------------------------
