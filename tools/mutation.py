@@ -246,8 +246,8 @@ MUTANTS = (
     m("tilt tips gravity the other way", "parameters",
       (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
 )
-#: The same bugs spelled for the rewritten kernel (sim.laws, NamedTuple parameters, one
-#: contact path). Where the rewrite merged two code paths into one (the slip of pairs and
+#: The same bugs spelled for the rewritten kernel (branch kernel, "kernel: final": sim.laws,
+#: NamedTuple parameters, one contact path, contacts recorded per kind). Where the rewrite merged two code paths into one (the slip of pairs and
 #: boundaries, forces and impulses, is one function now), only one of the two old
 #: mutants has a spelling here; the other is n/a there.
 ALT = {
@@ -272,25 +272,26 @@ ALT = {
                                               "inv = 1.0 - 4.0 * bowl * bowl * (x * x + y * y)")],
     "wall half a radius further out": [(F, "overlap = r - (prm.dish_radius - rho)",
                                         "overlap = 0.5 * r - (prm.dish_radius - rho)")],
-    "wall normal flipped": [(F, "contact(i, WALL_CONTACT, -x * inv_rho, -y * inv_rho, 0.0,",
-                             "contact(i, WALL_CONTACT, x * inv_rho, y * inv_rho, 0.0,")],
+    "wall normal flipped": [(F, "nx = -x * inv_rho", "nx = x * inv_rho"),
+                            (F, "ny = -y * inv_rho", "ny = y * inv_rho")],
     "rolling friction (force path) includes the normal velocity": [
         (F, "rolling(vel[i, 0] - un * nx, vel[i, 1] - un * ny,", "rolling(vel[i, 0], vel[i, 1],"),
         (F, "vel[i, 2] - un * nz, fn, prm.roll", "vel[i, 2], fn, prm.roll")],
     "gravity 10 % weak": [(F, "bz += m * prm.gz", "bz += 0.9 * m * prm.gz")],
-    "roughness biased upward": [(F, "q = prm.roughness * rng_uniform(ws.rng)",
-                                 "q = prm.roughness * (1.0 + rng_uniform(ws.rng))")],
+    "roughness biased upward": [(F, "q = prm.roughness * rng_uniform(rng)",
+                                 "q = prm.roughness * (1.0 + rng_uniform(rng))")],
     "pair and wall impulse coefficients swapped": [
-        (I, "c = prm.impulse_pair if j >= 0 else prm.impulse_wall",
-            "c = prm.impulse_wall if j >= 0 else prm.impulse_pair")],
+        (I, "            c = prm.impulse_pair\n", "            c = prm.impulse_wall\n"),
+        (I, "        c = prm.impulse_wall\n        for wall", "        c = prm.impulse_pair\n        for wall")],
     "impulse Coulomb cap doubled": [(I, "prm.shear_cap * fn)", "2.0 * prm.shear_cap * fn)")],
     "impulse slip: spin term sign": [
         (L, "ux - un * nx + radius * (ny * wz - nz * wy)", "ux - un * nx - radius * (ny * wz - nz * wy)"),
         (L, "uy - un * ny + radius * (nz * wx - nx * wz)", "uy - un * ny - radius * (nz * wx - nx * wz)"),
         (L, "uz - un * nz + radius * (nx * wy - ny * wx)", "uz - un * nz - radius * (nx * wy - ny * wx)")],
-    "impulse slip uses ω_i − ω_j": [(L, "wx += spin[j, 0]", "wx -= spin[j, 0]"),
-                                    (L, "wy += spin[j, 1]", "wy -= spin[j, 1]"),
-                                    (L, "wz += spin[j, 2]", "wz -= spin[j, 2]")],
+    "impulse slip uses ω_i − ω_j": [
+        (I, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
+        (I, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
+        (I, "wz = spin[i, 2] + spin[j, 2]", "wz = spin[i, 2] - spin[j, 2]")],
     "rolling impulse may reverse the sphere": [(C, "scale = -min(cap, mass * speed) / speed",
                                                 "scale = -cap / speed")],
     "rolling impulse halved": [(I, "prm.rolling_cap * fn, prm.mass)", "0.5 * prm.rolling_cap * fn, prm.mass)")],
@@ -303,6 +304,14 @@ ALT = {
     "rolling coefficient mu_r / 2r_p": [(F, "roll=c.mu_r / r,", "roll=c.mu_r / (2.0 * r),"),
                                         (I, "rolling_cap=c.mu_r / r * dt,", "rolling_cap=c.mu_r / (2.0 * r) * dt,")],
     "tilt tips gravity the other way": [(F, "gx=d.gravity * math.sin(tilt),", "gx=-d.gravity * math.sin(tilt),")],
+    "rolling friction removed": [(F, "if ROLLING:", "if False:"),
+                                 (I, "if ROLLING and not wall:", "if False:")],
+    "pair slip uses ω_i − ω_j (force path)": [
+        (F, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
+        (F, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
+        (F, "wz = spin[i, 2] + spin[j, 2]", "wz = spin[i, 2] - spin[j, 2]")],
+    "Gear predictor: wrong Pascal coefficient": [
+        (G, "v = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 5.0 * z5", "v = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 4.0 * z5")],
 }
 MUTANTS = tuple(Mutant(mu.name, mu.group, mu.edits, mu.why, HINTS.get(mu.name, ""),
                        tuple(ALT.get(mu.name, ()))) for mu in MUTANTS)
