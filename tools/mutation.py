@@ -361,9 +361,14 @@ def _apply(copy: Path, mutant: Mutant) -> str | None:
 
 
 def _restore(copy: Path, mutant: Mutant) -> None:
+    """Put back the files a mutant touched, from the copy's own pristine snapshot.
+
+    (Not from the repository, which may have changed since the run began.)
+    """
     for path in {p for p, _, _ in (*mutant.edits, *mutant.alt)}:
-        if (ROOT / path).exists():
-            shutil.copy2(ROOT / path, copy / path)
+        pristine = copy / ".pristine" / path
+        if pristine.exists():
+            shutil.copy2(pristine, copy / path)
 
 
 def _pytest(copy: Path, tests: tuple[str, ...], timeout: float,
@@ -481,6 +486,7 @@ def main(argv=None) -> int:
             copy = Path(tmp) / f"w{k}"
             copy.mkdir()
             _copy_repo(copy)
+            shutil.copytree(copy / "sim", copy / ".pristine" / "sim")
             copies.append(copy)
         if not args.skip_baseline:
             code, out, seconds = _pytest(copies[0], tests, args.timeout)
