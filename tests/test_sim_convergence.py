@@ -76,8 +76,9 @@ def _order(integrator, steps_list, gamma_n=0.0):
 
 
 def test_verlet_is_second_order():
-    order, errors = _order("verlet", (520, 800, 1200))
-    # measured: 2.00; errors 3.6e-4 … 6.8e-5 of the static overlap
+    # dt = 50, 33, 22 µs: at 77 µs Verlet is not yet asymptotic (1.81 from 77 to 50 µs)
+    order, errors = _order("verlet", (800, 1200, 1800))
+    # measured: 2.00; errors 8.2e-4, 3.7e-4, 1.6e-4 of the static overlap
     assert order == pytest.approx(2.0, abs=0.1), errors
 
 
@@ -90,13 +91,14 @@ def test_gear6_is_fifth_order_with_c0_three_sixteenths():
     order there: measured 5.0. So the measured order tells which c₀ is in use.
     """
     order, errors = _order("gear6", (520, 800, 1200))
+    # measured: 4.97; errors 1.07e-7, 1.28e-8, 1.67e-9 of the static overlap
     assert order == pytest.approx(5.0, abs=0.3), errors
-    assert errors[0] < 2e-7          # measured 1.07e-7 at dt = 77 µs: far below Verlet's 3.6e-4
+    assert errors[0] < 2e-7          # far below Verlet's 1.8e-3 at the same dt = 77 µs
 
 
 def test_gear6_stays_fifth_order_with_velocity_dependent_damping():
-    # γ_n = 30 (the paper's): the force depends on the velocity; measured 5.0 for
-    # both c₀ = 3/16 and 3/20
+    # γ_n = 30 (the paper's): the force depends on the velocity; measured 5.06
+    # (errors 4.4e-8, 4.9e-9, 6.4e-10), and 5.0 with c₀ = 3/20 too
     order, errors = _order("gear6", (520, 800, 1200), gamma_n=30.0)
     assert order == pytest.approx(5.0, abs=0.3), errors
 
@@ -106,9 +108,9 @@ def test_verlet_is_first_order_with_velocity_dependent_damping():
 
     That lags the force by dt/2 (the usual DEM choice, see sim.integrators),
     which makes the scheme first order once the force depends on the
-    velocity: measured 1.02. A test of the documented behaviour; a kernel
+    velocity: measured 1.03. A test of the documented behaviour; a kernel
     that predicts the full-step velocity for the damping would be second
     order and should update this test.
     """
-    order, errors = _order("verlet", (520, 800, 1200), gamma_n=30.0)
-    assert order == pytest.approx(1.0, abs=0.15), errors
+    order, errors = _order("verlet", (800, 1200, 1800), gamma_n=30.0)
+    assert order == pytest.approx(1.0, abs=0.15), errors     # errors 2.9e-3, 1.9e-3, 1.3e-3
