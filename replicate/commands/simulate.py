@@ -43,11 +43,29 @@ def scene_from_args(args, initial=None):
     return scene.replace(**overrides) if overrides else scene
 
 
+def _restitution_note(scene, speed: float = 0.1) -> str:
+    """' (e = … at 0.1 m/s)' for the scene's contact, or '' where that impact cannot be
+    computed (a soft contact the model or dt cannot take at that speed): the note
+    is information, never a reason not to run a valid scene."""
+    from sim import InstabilityError
+    from sim.restitution import restitution
+
+    try:
+        e = restitution(speed, scene=scene)
+    except (ValueError, RuntimeError, InstabilityError):
+        return ""
+    return f" (e = {e:.3f} at {speed:g} m/s)"
+
+
 def run(args) -> int:
     from pathlib import Path
 
-    from sim import InstabilityError, simulate
-    from sim.restitution import restitution
+    from replicate.outputs import check_output_file
+
+    for path, flag in ((args.out, "--out"), (args.xyz, "--xyz"), (args.save_scene, "--save-scene")):
+        check_output_file(path, flag)
+
+    from sim import simulate
     from sim.simulate import load_state
     from sim.trajectory import load_trajectory, write_extxyz
 
@@ -59,18 +77,14 @@ def run(args) -> int:
     if out.suffix.lower() not in (".h5", ".hdf5"):
         raise ValueError(f"--out = {args.out!r}: must end in .h5 or .hdf5")
     out.parent.mkdir(parents=True, exist_ok=True)
-    e = restitution(0.1, scene=scene)
     print(f"scene: N = {scene.run.n}, {scene.run.integrator}, dt = {scene.run.dt:g} s, "
           f"relax {scene.run.relax:g} s, record {scene.run.record:g} s, seed {scene.run.seed}; "
-          f"normal force {scene.contact.normal_force} (e = {e:.3f} at 0.1 m/s), "
+          f"normal force {scene.contact.normal_force}{_restitution_note(scene)}, "
           f"shear {scene.contact.shear_treatment}")
-    try:
-        # memory stays flat: the trajectory is streamed to disk, not returned
-        simulate(scene, out, initial=initial, t0=t0, progress=not args.no_progress,
-                 return_trajectory=False)
-    except InstabilityError as exc:
-        print(f"replicate simulate: error: {exc}")
-        return 3
+    # memory stays flat: the trajectory is streamed to disk, not returned; an
+    # InstabilityError reaches the CLI, which prints it on stderr (exit 2)
+    simulate(scene, out, initial=initial, t0=t0, progress=not args.no_progress,
+             return_trajectory=False)
     print(f"wrote {out}: {scene.run.record_samples} samples of {scene.run.n} spheres")
     if args.xyz:
         write_extxyz(load_trajectory(out), args.xyz)
