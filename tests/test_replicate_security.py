@@ -188,11 +188,35 @@ def test_a_second_sweep_in_the_same_folder_is_refused_naming_the_holder(tmp_path
         assert lock.stale is None
 
 
-def test_the_local_cluster_refuses_clients_without_its_credentials():
-    distributed = pytest.importorskip("distributed")
-    pytest.importorskip("cryptography")
-    from distributed.security import Security
+_UNTRUSTED_CLIENT = """
+import sys
+import distributed
+from distributed.security import Security
+address, own = sys.argv[1], sys.argv[2] == "1"
+try:
+    client = distributed.Client(address, security=Security.temporary() if own else None,
+                                timeout="3s")
+except Exception as exc:
+    print(type(exc).__name__, exc)
+    sys.exit(3)
+client.close()
+sys.exit(0)
+"""
 
+
+def _untrusted_client(address: str, own_credentials: bool):
+    """A client in a fresh process, without the cluster's credentials (or with its own)."""
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-c", _UNTRUSTED_CLIENT, address,
+                             "1" if own_credentials else "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_the_local_cluster_refuses_clients_without_its_credentials():
+    pytest.importorskip("distributed")
+    pytest.importorskip("cryptography")
     from replicate.sweep.executors import make_client
 
     client, cluster, trusted = make_client("local", n_workers=1)
@@ -200,10 +224,15 @@ def test_the_local_cluster_refuses_clients_without_its_credentials():
         assert trusted and cluster.scheduler_address.startswith("tls://127.0.0.1:")
         assert client.submit(sum, [1, 2]).result(timeout=30) == 3
         plain = cluster.scheduler_address.replace("tls://", "tcp://")
-        for address, security in ((plain, None), (cluster.scheduler_address, None),
-                                  (cluster.scheduler_address, Security.temporary())):
-            with pytest.raises(Exception):  # noqa: B017 - refused, whichever way it says so
-                distributed.Client(address, security=security, timeout="3s")
+        # Each untrusted client tries from a process of its own: a refused Client left to the
+        # garbage collector can deadlock the next Client's event-loop start in the same
+        # process (distributed's LoopRunner lock), which hung this test under CI.
+        attempts = [_untrusted_client(address, own_credentials) for address, own_credentials in
+                    ((plain, False), (cluster.scheduler_address, False),
+                     (cluster.scheduler_address, True))]
+        for attempt in attempts:
+            out, _ = attempt.communicate(timeout=120)
+            assert attempt.returncode == 3, out  # 3: refused; 0 would mean it connected
     finally:
         client.close()
         cluster.close()
