@@ -202,6 +202,18 @@ def _c2_earlier(df, pv):
                  AGREES if ok else DISAGREES, found)
 
 
+def _c3_measure(rot, high, p):
+    """C3's numbers, the same for both readings (they differ in which N are the rotation
+    mode): |f_cm|/f_cc there, |f_cc − f_cm| and its σ for N > coincide_above_n, both
+    tests, and the index of the largest difference."""
+    ratio = (rot["fcm"].abs() / rot["fcc"]).to_numpy(float)
+    diff = (high["fcc"] - high["fcm"]).abs().to_numpy(float)
+    sig = np.hypot(high["fcc_err"], high["fcm_err"]).to_numpy(float)
+    ok_rot = bool(np.all(ratio < p["rotation_ratio_max"]))
+    ok_high = bool(np.all(diff <= p["coincide_tolerance_hz"] + 2 * np.nan_to_num(sig)))
+    return ratio, diff, sig, ok_rot, ok_high, int(np.argmax(diff))
+
+
 def _c3_earlier(df, pv):
     p = _earlier(pv, "C3")
     paper = (f"|f_cm| < {p['rotation_ratio_max']:g} f_cc in rotation; |f_cc − f_cm| ≤ "
@@ -213,12 +225,7 @@ def _c3_earlier(df, pv):
         return Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
                      f"needs N in the rotation mode ({len(rot)}) and N > "
                      f"{p['coincide_above_n']} ({len(high)})")
-    ratio = (rot["fcm"].abs() / rot["fcc"]).to_numpy(float)
-    diff = (high["fcc"] - high["fcm"]).abs().to_numpy(float)
-    sig = np.hypot(high["fcc_err"], high["fcm_err"]).to_numpy(float)
-    ok_rot = bool(np.all(ratio < p["rotation_ratio_max"]))
-    ok_high = bool(np.all(diff <= p["coincide_tolerance_hz"] + 2 * np.nan_to_num(sig)))
-    k = int(np.argmax(diff))
+    ratio, diff, sig, ok_rot, ok_high, k = _c3_measure(rot, high, p)
     found = (f"rotation mode (N = {', '.join(str(int(n)) for n in rot['N'])}): |f_cm|/f_cc ≤ "
              f"{ratio.max():.2f}; N > {p['coincide_above_n']}: max |f_cc − f_cm| = "
              f"{diff[k]:.4f} ± {sig[k]:.4f} Hz")
@@ -433,12 +440,7 @@ def _c3(df, pv):
         return Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
                      f"needs N in the rotation mode ({len(rot)}) and N > "
                      f"{p['coincide_above_n']} ({len(high)})")
-    ratio = (rot["fcm"].abs() / rot["fcc"]).to_numpy(float)
-    diff = (high["fcc"] - high["fcm"]).abs().to_numpy(float)
-    sig = np.hypot(high["fcc_err"], high["fcm_err"]).to_numpy(float)
-    ok_rot = bool(np.all(ratio < p["rotation_ratio_max"]))
-    ok_high = bool(np.all(diff <= p["coincide_tolerance_hz"] + 2 * np.nan_to_num(sig)))
-    k = int(np.argmax(diff))
+    ratio, diff, sig, ok_rot, ok_high, k = _c3_measure(rot, high, p)
     found = (f"rotation mode (f_cc ≥ {p['rotation_fcc_min_hz']:g} Hz: N = "
              f"{', '.join(str(int(n)) for n in rot['N'])}): |f_cm|/f_cc ≤ {ratio.max():.2f}; "
              f"N > {p['coincide_above_n']}: max |f_cc − f_cm| = {diff[k]:.4f} ± {sig[k]:.4f} Hz "

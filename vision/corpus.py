@@ -486,21 +486,14 @@ def available_codecs(folder) -> dict:
     """{effect: bool}: which of the codec effects this OpenCV build can write."""
     import os
 
-    import cv2
+    from .io import open_video_writer
 
     out = {}
     for eff, (cc, ext) in CODEC_OF_EFFECT.items():
         p = os.path.join(str(folder), f"probe_{eff}{ext}")
-        devnull, saved = os.open(os.devnull, os.O_WRONLY), os.dup(2)
-        os.dup2(devnull, 2)
-        try:
-            w = cv2.VideoWriter(p, cv2.VideoWriter_fourcc(*cc), 50.0, (64, 64), True)
-            out[eff] = w.isOpened()
-            w.release()
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            os.close(devnull)
+        w = open_video_writer(p, cc, 50.0, (64, 64))
+        out[eff] = w.isOpened()
+        w.release()
         if os.path.exists(p):
             os.remove(p)
     return out
@@ -509,21 +502,12 @@ def available_codecs(folder) -> dict:
 def encode(frames: np.ndarray, path, codec: str, fps: float = 50.0, quality: int = 90):
     """Write uint8 frames with ``codec`` (a fourcc) to ``path`` and read them back
     with ``vision.io.VideoReader`` (what ``replicate track`` does)."""
-    import os
-
     import cv2
 
-    from .io import VideoReader
+    from .io import VideoReader, open_video_writer
 
     h, w = frames.shape[1:]
-    devnull, saved = os.open(os.devnull, os.O_WRONLY), os.dup(2)
-    os.dup2(devnull, 2)
-    try:
-        wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, (w, h), True)
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-        os.close(devnull)
+    wr = open_video_writer(path, codec, fps, (w, h))
     if not wr.isOpened():
         raise ValueError(f"this OpenCV cannot write codec {codec!r} to {path}")
     if codec == "MJPG":

@@ -403,6 +403,24 @@ def open_frames(path, frame_interval_s: float | None = None,
     return seq
 
 
+def open_video_writer(path, codec: str, fps: float, size: tuple[int, int]):
+    """A colour ``cv2.VideoWriter`` for ``codec`` (a fourcc) and ``size`` = (width, height) px.
+
+    Probing a codec this OpenCV build lacks prints to stderr from C code;
+    that is silenced here, and the caller asks ``isOpened()``.
+    """
+    import cv2
+
+    devnull, saved = os.open(os.devnull, os.O_WRONLY), os.dup(2)
+    os.dup2(devnull, 2)
+    try:
+        return cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size, True)
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
 def write_video(frames: Iterable[np.ndarray], path, fps: float = 50.0,
                 progress: bool = False, total: int | None = None) -> int:
     """Write frames to a video file any player opens, or to a folder of PNGs.
@@ -436,16 +454,7 @@ def write_video(frames: Iterable[np.ndarray], path, fps: float = 50.0,
     codecs = {".avi": ["MJPG"], ".mkv": ["mp4v"]}.get(suffix, ["avc1", "mp4v"])
     writer = None
     for codec in codecs:
-        # Probing a codec OpenCV lacks prints to stderr; silence it.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        saved = os.dup(2)
-        os.dup2(devnull, 2)
-        try:
-            wr = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*codec), fps, (w, h), True)
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-            os.close(devnull)
+        wr = open_video_writer(p, codec, fps, (w, h))
         if wr.isOpened():
             writer = wr
             break
