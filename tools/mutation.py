@@ -56,6 +56,7 @@ MAIN_TESTS = (
 NEW_TESTS = (
     "tests/test_sim_closed_forms.py",
     "tests/test_sim_convergence.py",
+    "tests/test_sim_rest_and_slip.py",
 )
 
 
@@ -100,10 +101,10 @@ HINTS = {
     "bowl normal: wrong second-order term": "bowl",
     "wall half a radius further out": "wall_impact or orbit",
     "wall normal flipped": "wall_impact",
-    "rolling friction (force path) includes the normal velocity": "rolling_sphere and implicit",
+    "rolling friction (force path) includes the normal velocity": "normal_impact or (rolling_sphere and implicit)",
     "pair contacts below 0.95 diameter ignored": "restitution or grazing",
     "gravity 10 % weak": "static_overlap",
-    "roughness biased upward": "steady_orbit or dense",
+    "roughness biased upward": "rough_bottom or steady_orbit or dense",
     "pair and wall impulse coefficients swapped": "grazing or five_sevenths or angular",
     "impulse Coulomb cap doubled": "grazing",
     "impulse slip: spin term sign": "five_sevenths or rolling_sphere",
