@@ -391,8 +391,14 @@ class Scene:
             coerced = {}
             for key, value in values.items():
                 default = allowed[key].default
-                if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                # numpy scalars (a dt from np.logspace, an N from a range array) are
+                # the same numbers; store them as plain Python ones so TOML out works
+                if isinstance(value, (bool, np.bool_)):
+                    value = bool(value)
+                elif isinstance(default, float) and isinstance(value, (int, float, np.integer, np.floating)):
                     value = float(value)
+                elif isinstance(default, int) and isinstance(value, np.integer):
+                    value = int(value)
                 if type(value) is not type(default):
                     raise SceneError(
                         f"{name}.{key} = {value!r}: must be of type {type(default).__name__}"

@@ -1,5 +1,6 @@
 """Scenes: TOML round trip and clear errors before any compute."""
 
+import numpy as np
 import pytest
 
 from sim import Scene, SceneError
@@ -93,3 +94,17 @@ def test_any_field_values_build_a_scene_or_are_refused_naming_a_field(fields):
                                                  "drive.", "effects."))
         return
     assert scene.run.dt <= scene.max_dt()
+
+
+def test_numpy_scalars_are_accepted_as_the_numbers_they_are():
+    """A dt from np.linspace or an N from np.arange is a number, not a type error; TOML out stays plain."""
+    scene = Scene().replace(**{"run.dt": np.float64(2.5e-5), "run.n": np.int64(12),
+                               "effects.wall": np.bool_(False)})
+    assert scene.run.dt == 2.5e-5 and type(scene.run.dt) is float
+    assert scene.run.n == 12 and type(scene.run.n) is int
+    assert scene.effects.wall is False
+    assert Scene.from_toml(scene.to_toml()) == scene
+    with pytest.raises(SceneError, match="run.n"):
+        Scene().replace(**{"run.n": np.float64(12.0)})      # an int field still refuses a float
+    with pytest.raises(SceneError, match="effects.wall"):
+        Scene().replace(**{"effects.wall": np.int64(0)})     # and a flag refuses a number
