@@ -289,20 +289,25 @@ def _row_span(dy, radius, centre, n):
     return max(int(math.ceil(centre - half)), 0), min(int(math.floor(centre + half)), n - 1)
 
 
-@njit(cache=True)
-def _draw_white(buf, sub_px, skip, r, contrast, outline_depth, outline_w):
+@njit(cache=True, inline="always")
+def _draw_white(buf, sub_px, skip, r, contrast, outline_depth, outline_w, outline):
     """Add the white spheres (signed-distance coverage) into ``buf``.
 
     sub_px : (N, K, 2) sub-positions over the exposure, px; NaN = not drawn.
+    outline : bool, outline_depth != 0 (a constant where this is compiled).
     Per row, pixels that every sub-position covers fully (and whose outline
     term is zero) take the constant ``contrast``; only the rim band is
-    integrated sub-position by sub-position.
+    integrated, sub-position by sub-position: the coverage of one pixel by
+    one sub-position is clip(r + 1/2 - d, 0, 1), d its distance from the
+    centre, averaged over the K sub-positions.
     """
     h, w = buf.shape
     n, k = sub_px.shape[0], sub_px.shape[1]
     inv_k = 1.0 / k
     r_in = r - outline_w
-    r_core = min(r, r_in) if outline_depth != 0.0 else r
+    r_core = min(r, r_in) if outline else r
+    r_half = r + 0.5
+    r_in_half = r_in + 0.5
     for s in range(n):
         if s == skip:
             continue
@@ -321,22 +326,38 @@ def _draw_white(buf, sub_px, skip, r, contrast, outline_depth, outline_w):
             dy = j - my
             i0, i1 = _row_span(dy, r_out, mx, w)
             k0, k1 = _row_span(dy, r_full, mx, w)
-            for i in range(i0, i1 + 1):
-                if k0 <= i <= k1:
-                    buf[j, i] += contrast
-                    continue
-                acc = 0.0
-                for q in range(k):
-                    dx = i - sub_px[s, q, 0]
-                    dyq = j - sub_px[s, q, 1]
-                    d = math.sqrt(dx * dx + dyq * dyq)
-                    a = min(max(r + 0.5 - d, 0.0), 1.0)
-                    if a > 0.0:
-                        acc += contrast * a
-                        if outline_depth != 0.0:
-                            a_in = min(max(r_in + 0.5 - d, 0.0), 1.0)
-                            acc -= outline_depth * (a - a_in)
-                buf[j, i] += acc * inv_k
+            if k1 < k0:  # no fully covered pixel in this row: all of it is rim band
+                k0 = i1 + 1
+                k1 = i1
+            _white_band(buf, sub_px, s, j, i0, k0 - 1, r_half, r_in_half, contrast,
+                        outline_depth, inv_k, outline)
+            core = buf[j, k0:k1 + 1]  # a view from 0: this loop compiles to vector code
+            for t in range(core.size):
+                core[t] = core[t] + contrast
+            _white_band(buf, sub_px, s, j, k1 + 1, i1, r_half, r_in_half, contrast,
+                        outline_depth, inv_k, outline)
+
+
+@njit(cache=True, inline="always")
+def _white_band(buf, sub_px, s, j, a, b, r_half, r_in_half, contrast, outline_depth, inv_k,
+                outline):
+    """Add sphere s's coverage, averaged over its sub-positions, to pixels [a, b] of row j.
+
+    Without a branch per sub-position: a sub-position that misses the pixel
+    adds contrast * 0 = 0 exactly, so the sum is the same as skipping it.
+    """
+    for i in range(a, b + 1):
+        acc = 0.0
+        for q in range(sub_px.shape[1]):
+            dx = i - sub_px[s, q, 0]
+            dyq = j - sub_px[s, q, 1]
+            d = math.sqrt(dx * dx + dyq * dyq)
+            c = min(max(r_half - d, 0.0), 1.0)
+            acc += contrast * c
+            if outline:
+                c_in = min(max(r_in_half - d, 0.0), 1.0)
+                acc -= outline_depth * (c - c_in)
+        buf[j, i] += acc * inv_k
 
 
 @njit(cache=True, inline="always")
@@ -470,35 +491,106 @@ def _splitmix64(x):
 
 
 @njit(cache=True, inline="always")
-def _to_u8(v):
-    v = math.floor(v + 0.5)
-    if v < 0.0:
-        return np.uint8(0)
-    if v > 255.0:
-        return np.uint8(255)
-    return np.uint8(v)
-
-
-@njit(cache=True)
-def _quantise(buf, gain, use_gain, sigma, tab_a, tab_b, seed, frame, out):
-    """out = clip(round(buf * gain + sigma * z), 0, 255) as uint8, z ~ N(0, 1)."""
-    h, w = buf.shape
-    if sigma == 0.0:
-        for j in range(h):
-            for i in range(w):
-                out[j, i] = _to_u8(buf[j, i] * gain[j, i] if use_gain else buf[j, i])
-        return
+def _noise_offsets(seed, frame, n, len_a, len_b):
+    """Frame ``frame``'s offsets into the two noise tables (a hash of seed and frame)."""
     z = _splitmix64(_splitmix64(np.uint64(seed)) ^ np.uint64(frame))
-    n = h * w
-    a0 = np.int64(z >> np.uint64(1)) % (tab_a.shape[0] - n + 1)
-    b0 = np.int64(_splitmix64(z) >> np.uint64(1)) % (tab_b.shape[0] - n + 1)
-    s = sigma * 0.7071067811865476
-    for j in range(h):
-        pa = a0 + j * w
-        pb = b0 + j * w
-        for i in range(w):
-            v = buf[j, i] * gain[j, i] if use_gain else buf[j, i]
-            out[j, i] = _to_u8(v + s * (tab_a[pa + i] + tab_b[pb + i]))
+    a0 = np.int64(z >> np.uint64(1)) % (len_a - n + 1)
+    b0 = np.int64(_splitmix64(z) >> np.uint64(1)) % (len_b - n + 1)
+    return a0, b0
+
+
+@njit(cache=True, inline="always")
+def _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out, noise, use_gain):
+    """out = clip(round(buf * gain + sigma * z), 0, 255) as uint8, z ~ N(0, 1).
+
+    buf, gain : (H, W) float32, C-contiguous (gain read only if ``use_gain``).
+    noise, use_gain : bool constants where this is compiled.
+    Rounding is floor(v + 1/2); clipping v + 1/2 to [0, 255.5] before the
+    truncating conversion gives the same integer with no branch, so the loop
+    compiles to vector instructions.
+    """
+    n = buf.shape[0] * buf.shape[1]
+    bf = buf.reshape(n)
+    of = out.reshape(n)
+    gf = gain.reshape(gain.size)
+    if noise:
+        a0, b0 = _noise_offsets(seed, frame, n, tab_a.shape[0], tab_b.shape[0])
+        ta = tab_a[a0:a0 + n]
+        tb = tab_b[b0:b0 + n]
+        s = sigma * 0.7071067811865476
+        for p in range(n):
+            v = bf[p] * gf[p] if use_gain else bf[p]
+            t = v + s * (ta[p] + tb[p]) + 0.5
+            of[p] = np.uint8(min(max(t, 0.0), 255.5))
+    else:
+        for p in range(n):
+            v = bf[p] * gf[p] if use_gain else bf[p]
+            t = v + 0.5
+            of[p] = np.uint8(min(max(t, 0.0), 255.5))
+
+
+@njit(cache=True, inline="always")
+def _copy(src, dst):
+    """dst[...] = src for C-contiguous arrays of one size (a flat loop: numba's 2-D
+    slice assignment is three times slower)."""
+    n = src.size
+    s = src.reshape(n)
+    d = dst.reshape(n)
+    for p in range(n):
+        d[p] = s[p]
+
+
+@functools.lru_cache(maxsize=None)
+def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
+    """The per-frame kernels with the camera's effect choices frozen.
+
+    Returns ``(draw, quantise, render_block)``:
+
+    draw(buf, albedo, sub_white, skip, sub_tracer, tracer_ok, geometry, levels)
+        buf = albedo with the white spheres and the tracer drawn in.
+    quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out)
+        ``_quantise`` with these choices.
+    render_block(buf, albedo, gain, sub_white, skip, sub_tracer, tracer_ok,
+                 geometry, levels, sigma, tab_a, tab_b, seed, frame0, out)
+        draw + quantise for frames out[0 .. F-1] (one call for F frames).
+
+    geometry = (r, outline_w, hl_dx, hl_dy, hl_sigma) px; levels =
+    (white_contrast, outline_depth, tracer_level, hl_peak) grey levels.
+    An effect that is off is compiled out, not tested per pixel.
+    """
+    WHITE, OUTLINE, NOISE, GAIN = bool(white), bool(outline), bool(noise), bool(use_gain)
+
+    @njit(cache=True)
+    def draw(buf, albedo, sub_white, skip, sub_tracer, tracer_ok, geometry, levels):
+        r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
+        contrast, outline_depth, tracer_level, hl_peak = levels
+        _copy(albedo, buf)
+        if WHITE:
+            _draw_white(buf, sub_white, skip, r, contrast, outline_depth, outline_w,
+                        OUTLINE)
+        if tracer_ok:
+            _draw_tracer(buf, sub_tracer, r, tracer_level, hl_peak, hl_dx, hl_dy, hl_sigma)
+
+    @njit(cache=True)
+    def quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out):
+        _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out, NOISE, GAIN)
+
+    @njit(cache=True)
+    def render_block(buf, albedo, gain, sub_white, skip, sub_tracer, tracer_ok, geometry,
+                     levels, sigma, tab_a, tab_b, seed, frame0, out):
+        r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
+        contrast, outline_depth, tracer_level, hl_peak = levels
+        for f in range(out.shape[0]):
+            _copy(albedo, buf)
+            if WHITE:
+                _draw_white(buf, sub_white[f], skip, r, contrast, outline_depth,
+                            outline_w, OUTLINE)
+            if tracer_ok[f]:
+                _draw_tracer(buf, sub_tracer[f], r, tracer_level, hl_peak, hl_dx, hl_dy,
+                             hl_sigma)
+            _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame0 + f, out[f], NOISE, GAIN)
+
+    return draw, quantise, render_block
 
 
 # ---------------------------------------------------------------------------
@@ -603,22 +695,34 @@ def render_frames(pos_m, tracer: int | None = 0, camera: Camera = Camera(),
     return _render_iter(pos, vel, tracer, camera, chunk, int(first_frame))
 
 
+#: Frames rendered per kernel call (a 16-frame uint8 block is 1 MB at 256 x 256).
+_BLOCK = 16
+
+
 def _render_iter(pos, vel, tracer, camera, chunk, first_frame=0):
     import cv2  # only needed for defocus / JPEG
 
     albedo, gain = _background(camera)
     use_gain = gain is not None
     gain_arr = gain if use_gain else np.ones((1, 1), np.float32)
-    if camera.noise_sigma > 0:
+    noise = camera.noise_sigma > 0
+    if noise:
         tab_a, tab_b = _noise_tables(int(camera.seed), albedo.size)
     else:
         tab_a = tab_b = np.zeros(1, np.float32)
     h, w = albedo.shape
     r = camera.sphere_radius_px
     draw_white = camera.white_contrast != 0 or camera.outline_depth != 0
+    defocus = camera.defocus_sigma_px > 0
+    # defocus blurs the lit image before the noise: the gain is applied before cv2
+    draw, quantise, render_block = _frame_kernels(draw_white, camera.outline_depth != 0, noise,
+                                                  use_gain and not defocus)
     hl_peak = camera.highlight * (255.0 - camera.tracer_level)
-    hl_dx = camera.highlight_offset[0] * r
-    hl_dy = camera.highlight_offset[1] * r
+    geometry = (float(r), float(camera.outline_width_px), camera.highlight_offset[0] * r,
+                camera.highlight_offset[1] * r, float(camera.highlight_sigma_px))
+    levels = (float(camera.white_contrast), float(camera.outline_depth),
+              float(camera.tracer_level), float(hl_peak))
+    sigma = float(camera.noise_sigma)
     k_mm = 1000.0 * camera.px_per_mm
     skip = -1 if tracer is None else int(tracer)
     seed = int(camera.seed) & 0xFFFFFFFFFFFFFFFF
@@ -634,28 +738,39 @@ def _render_iter(pos, vel, tracer, camera, chunk, first_frame=0):
         # Faint white spheres need no fine time sampling: at most 4 sub-positions.
         stride = -(-sub.shape[2] // 4)
         sub_white = np.ascontiguousarray(sub[:, :, stride // 2::stride]) if stride > 1 else sub
-        for f in range(sub.shape[0]):
-            buf[...] = albedo
-            if draw_white:
-                _draw_white(buf, sub_white[f], skip, r, camera.white_contrast,
-                            camera.outline_depth, camera.outline_width_px)
-            if skip >= 0 and np.all(np.isfinite(sub[f, skip])):
-                _draw_tracer(buf, sub[f, skip], r, camera.tracer_level, hl_peak,
-                             hl_dx, hl_dy, camera.highlight_sigma_px)
+        n_frames = sub.shape[0]
+        if skip >= 0:
+            sub_tracer = np.ascontiguousarray(sub[:, skip])
+            tracer_ok = np.isfinite(sub_tracer).all(axis=(1, 2))
+        else:
+            sub_tracer = np.zeros((n_frames, 1, 2))
+            tracer_ok = np.zeros(n_frames, np.bool_)
+        if not defocus:
+            for b0 in range(0, n_frames, _BLOCK):
+                b1 = min(b0 + _BLOCK, n_frames)
+                block = np.empty((b1 - b0, h, w), np.uint8)
+                render_block(buf, albedo, gain_arr, sub_white[b0:b1], skip,
+                             sub_tracer[b0:b1], tracer_ok[b0:b1], geometry, levels, sigma,
+                             tab_a, tab_b, seed, first_frame + c0 + b0, block)
+                for out in block:
+                    yield _jpeg(out, camera.jpeg_quality, cv2) if camera.jpeg_quality else out
+            continue
+        for f in range(n_frames):
+            draw(buf, albedo, sub_white[f], skip, sub_tracer[f], tracer_ok[f], geometry,
+                 levels)
+            lit = buf * gain if use_gain else buf
+            lit = cv2.GaussianBlur(lit, (0, 0), camera.defocus_sigma_px,
+                                   borderType=cv2.BORDER_REPLICATE)
             out = np.empty((h, w), np.uint8)
-            if camera.defocus_sigma_px > 0:
-                lit = buf * gain if use_gain else buf
-                lit = cv2.GaussianBlur(lit, (0, 0), camera.defocus_sigma_px,
-                                       borderType=cv2.BORDER_REPLICATE)
-                src, g_use = lit, False
-            else:
-                src, g_use = buf, use_gain
-            _quantise(src, gain_arr, g_use, float(camera.noise_sigma), tab_a, tab_b, seed,
-                      first_frame + c0 + f, out)
-            if camera.jpeg_quality:
-                ok, enc = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, camera.jpeg_quality])
-                out = cv2.imdecode(enc, cv2.IMREAD_GRAYSCALE)
-            yield out
+            quantise(np.ascontiguousarray(lit), gain_arr, sigma, tab_a, tab_b, seed,
+                     first_frame + c0 + f, out)
+            yield _jpeg(out, camera.jpeg_quality, cv2) if camera.jpeg_quality else out
+
+
+def _jpeg(frame, quality, cv2):
+    """The frame JPEG-compressed at ``quality`` and decoded again."""
+    ok, enc = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return cv2.imdecode(enc, cv2.IMREAD_GRAYSCALE)
 
 
 def render_frame(pos_m, tracer: int | None = 0, camera: Camera = Camera(), vel_m_s=None):
