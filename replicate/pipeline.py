@@ -25,7 +25,6 @@ row) and a few arrays (paths, histograms, the final state for the chain).
 """
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import time
@@ -202,16 +201,10 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
     say("render+track")
     t1 = time.perf_counter()
     camera = options.camera(scene)
-    frames = vision.render_frames(pos, tracer=tracer, camera=camera,
-                                  vel_m_s=vel if camera.motion_blur else None)
-    # calibrated from the first frame's dark ring, as in the experiment, with the scene's radii
-    frames = iter(frames)
-    first = next(frames)
-    calibration = vision.calibrate(first, dish_radius_mm=camera.dish_radius_mm,
-                                   sphere_radius_mm=camera.sphere_radius_mm)
-    track = vision.track_frames(itertools.chain([first], frames), detector=options.detector,
-                                calibration=calibration,
-                                frame_interval_s=scene.run.sample_interval, total=t.size)
+    # frames streamed into the tracker, calibrated from the first frame's dark ring as in
+    # the experiment (the function `replicate bench track` times for its pipeline rows)
+    track = vision.render_and_track(pos, tracer, camera, vel_m_s=vel, detector=options.detector,
+                                    frame_interval_s=scene.run.sample_interval)
     t_track = time.perf_counter() - t1
 
     say("analysis")

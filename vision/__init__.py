@@ -18,6 +18,8 @@ tracer_truth_px(pos_m, tracer, camera=Camera()) -> (T, 2) ndarray
 track_frames(frames, detector="improved", calibration=None,
              frame_interval_s=FRAME_INTERVAL_S, progress=False, total=None, **options)
     the Track; the calibration used is in df.attrs["calibration"].
+render_and_track(pos_m, tracer, camera, vel_m_s=None, detector="paper")
+    the camera's frames streamed into track_frames, as ``replicate run`` does.
 Calibration(cx, cy, px_per_mm, dish_radius_px, ...), calibrate(frames, ...)
     dish centre and scale from the dark ring, with user overrides.
 detect_paper, detect_paper_plain, detect_paper_literal, detect_improved,
@@ -43,7 +45,7 @@ from .detectors import (DETECTOR_STATUS, DETECTORS, detect_improved, detect_open
 from .io import (ArrayFrames, FrameSequence, ImageSequenceReader, SyntheticVideo, VideoReader,
                  open_frames, write_video)
 from .synthetic import random_scenes
-from .track import TRACK_COLUMNS, track_frames
+from .track import TRACK_COLUMNS, render_and_track, track_frames
 
 __all__ = [
     "Camera", "render_frames", "render_frame", "tracer_truth_px",
@@ -52,5 +54,5 @@ __all__ = [
     "detect_improved", "detect_opencv", "detect_skimage", "detect_trackpy",
     "FrameSequence", "ArrayFrames", "SyntheticVideo", "VideoReader", "ImageSequenceReader",
     "open_frames", "write_video",
-    "random_scenes", "track_frames", "TRACK_COLUMNS",
+    "random_scenes", "track_frames", "render_and_track", "TRACK_COLUMNS",
 ]

@@ -6,6 +6,12 @@ track_frames(frames, detector="improved", calibration=None,
              frame_interval_s=0.02, progress=False, total=None,
              **detector_options) -> pandas.DataFrame
 
+render_and_track(pos_m, tracer, camera, vel_m_s=None, detector="paper",
+                 frame_interval_s=None) -> pandas.DataFrame
+    What ``replicate run`` does with a trajectory: the synthetic camera's
+    frames streamed into ``track_frames``, calibrated from the first frame's
+    dark ring; ``vision.bench`` times this same function.
+
 The Track (docs/CONTRIBUTING.md) has one row per frame: ``frame``, ``x``,
 ``y`` (px, image coordinates as trackpy: x = column, y = row down, centre of
 the top-left pixel at (0, 0)), ``t_s``, ``x_mm``, ``y_mm`` (relative to the
@@ -30,7 +36,7 @@ from .calibrate import Calibration, calibrate
 from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
 from .settings import FRAME_INTERVAL_S
 
-__all__ = ["track_frames", "TRACK_COLUMNS"]
+__all__ = ["track_frames", "render_and_track", "TRACK_COLUMNS"]
 
 TRACK_COLUMNS = ("frame", "x", "y", "t_s", "x_mm", "y_mm", "found", "ambiguous")
 
@@ -142,3 +148,40 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
     df.attrs["detector_options"] = dict(detector_options)
     df.attrs["frame_interval_s"] = float(frame_interval_s)
     return df
+
+
+def render_and_track(pos_m, tracer: int | None, camera, vel_m_s=None, detector: str = "paper",
+                     frame_interval_s: float | None = None) -> pd.DataFrame:
+    """Film a trajectory with the synthetic camera and track the tracer, no frame stored.
+
+    Parameters
+    ----------
+    pos_m : (T, N, 2|3) m, dish frame; vel_m_s : (T, N, 2|3) m/s or None
+        As ``vision.render_frames`` (velocities used when the camera blurs).
+    tracer : int or None
+        The black sphere's index.
+    camera : vision.Camera
+    detector : str
+        A name in ``DETECTORS``.
+    frame_interval_s : float or None
+        None: ``camera.frame_interval_s``.
+
+    Returns
+    -------
+    The Track (``track_frames``); the calibration comes from the first
+    frame's dark ring with the camera's dish and sphere radii, as in the
+    experiment.
+    """
+    from .camera import render_frames
+
+    frames = iter(render_frames(pos_m, tracer=tracer, camera=camera,
+                                vel_m_s=vel_m_s if camera.motion_blur else None))
+    first = next(frames, None)
+    if first is None:
+        raise ValueError("pos_m has no time steps; allowed: (T, N, 2|3) with T >= 1")
+    calibration = calibrate(first, dish_radius_mm=camera.dish_radius_mm,
+                            sphere_radius_mm=camera.sphere_radius_mm)
+    return track_frames(itertools.chain([first], frames), detector=detector,
+                        calibration=calibration,
+                        frame_interval_s=frame_interval_s or camera.frame_interval_s,
+                        total=len(pos_m))
