@@ -15,6 +15,14 @@ bench_track(n_frames=300, n_white=12, detectors=..., effects=..., seed=0,
     (``vision.corpus``: another renderer, sizes, scales, tilt, codecs);
     subset "all" or "wall" (tracer against the wall, or at the image edge).
     kind "render": the synthetic camera's cost per effect.
+    kind "pipeline": what ``replicate run`` does per frame at the scene
+    sizes it films (``n_spheres`` = N = 20, 41, 78: a swirling cluster,
+    ``vision.cluster_scenes``), with the pipeline's camera (blur + noise):
+    detector "render" = frames rendered and dropped (streamed), detector
+    "paper" (the pipeline's) = ``vision.render_and_track``, the function
+    the pipeline calls (render, calibrate on the first frame, track, the
+    Track built); us_per_frame, frames_per_s (best of ``repeat``) and
+    us_per_frame_median.
     kind "calibrate": ring-calibration error on each independent setup.
 plot_bench(df, path) -> path
     RMS error per detector and effect, the two corpora side by side, all
@@ -37,9 +45,11 @@ import pandas as pd
 from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frames, tracer_truth_px
 from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
-from .synthetic import random_scenes
+from .synthetic import cluster_scenes, random_scenes
+from .track import render_and_track
 
-__all__ = ["EFFECTS", "CORPUS_EFFECTS", "DEFAULT_DETECTORS", "bench_track", "plot_bench"]
+__all__ = ["EFFECTS", "CORPUS_EFFECTS", "DEFAULT_DETECTORS", "PIPELINE_NS", "PIPELINE_EFFECT",
+           "bench_track", "plot_bench"]
 
 EFFECTS = {
     "clean": {},
@@ -56,6 +66,12 @@ EFFECTS = {
 
 CORPUS_EFFECTS = ("clean", "noise", "blur", "defocus", "mjpeg", "mp4v", "h264")
 
+#: The scene sizes the pipeline films (the paper's N = 1 ... 78): a few spheres, the
+#: middle of the sweep, the full dish.
+PIPELINE_NS = (20, 41, 78)
+#: The pipeline's camera effects (``replicate.pipeline.PipelineOptions``: blur + noise 2).
+PIPELINE_EFFECT = "blur+noise"
+
 DEFAULT_DETECTORS = ("paper", "paper-plain", "paper-literal", "improved", "opencv", "skimage",
                      "trackpy")
 
@@ -63,7 +79,7 @@ _COLUMNS = ["kind", "corpus", "detector", "effect", "subset", "rms_px", "max_px"
             "bias_y_px", "detect_rate", "false_detections", "n_false_frames",
             "ambiguous_flagged", "n_two_frames", "n_frames", "us_per_frame", "frames_per_s",
             "setup", "err_cx_px", "err_cy_px", "err_scale", "sigma_c_px", "sigma_scale",
-            "axis_ratio"]
+            "axis_ratio", "n_spheres", "us_per_frame_median"]
 
 
 def _have_trackpy() -> bool:
@@ -217,12 +233,49 @@ def _corpus_rows(n_frames, detectors, effects, seed, repeat, trackpy_frames, bar
     return rows
 
 
+def _pipeline_rows(ns, n_frames, camera, detector, speed_m_s, seed, repeat, bar):
+    """Per-frame cost of the pipeline's camera alone and of its render + track."""
+    cam = camera.with_effects(**EFFECTS[PIPELINE_EFFECT])
+    rows = []
+    for n in ns:
+        pos, vel = cluster_scenes(n_frames, n, seed=seed, speed_m_s=speed_m_s,
+                                  frame_interval_s=cam.frame_interval_s,
+                                  dish_radius_m=cam.dish_radius_mm * 1e-3,
+                                  sphere_radius_m=cam.sphere_radius_mm * 1e-3)
+
+        def render_only():
+            for _ in render_frames(pos, 0, cam, vel):
+                pass
+
+        def render_track():
+            render_and_track(pos, 0, cam, vel, detector=detector)
+
+        render_and_track(pos[:2], 0, cam, vel[:2], detector=detector)  # compile, cache
+        times = {"render": [], detector: []}
+        for _ in range(repeat):  # interleaved, so that a busy spell hits both
+            for name, fn in (("render", render_only), (detector, render_track)):
+                t0 = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - t0)
+        for name, ts in times.items():
+            best = min(ts)
+            rows.append(dict(kind="pipeline", corpus="camera", detector=name,
+                             effect=PIPELINE_EFFECT, n_spheres=n, n_frames=n_frames,
+                             us_per_frame=1e6 * best / n_frames, frames_per_s=n_frames / best,
+                             us_per_frame_median=1e6 * float(np.median(ts)) / n_frames))
+        if bar is not None:
+            bar.update()
+    return rows
+
+
 def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECTORS,
                 effects=tuple(EFFECTS), seed: int = 0, repeat: int = 3,
                 trackpy_frames: int = 40, speed_m_s: float = 0.1,
                 camera: Camera = Camera(), progress: bool = False,
                 corpus_frames: int = 28, corpus_effects=CORPUS_EFFECTS,
-                corpus_folder=None, corpus_setups=None) -> pd.DataFrame:
+                corpus_folder=None, corpus_setups=None, pipeline_ns=PIPELINE_NS,
+                pipeline_frames: int = 2000, pipeline_detector: str = "paper",
+                pipeline_speed_m_s: float = 0.1) -> pd.DataFrame:
     """Accuracy and speed of each detector on both corpora, render and calibration.
 
     Parameters
@@ -252,6 +305,15 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
         Where the codec clips are written (None: a temporary folder).
     corpus_setups : names from ``vision.corpus.SETUPS`` or None
         None: ``vision.corpus.DEFAULT_SETUPS``.
+    pipeline_ns : sequence of int
+        Scene sizes N for the "pipeline" rows (() = none).
+    pipeline_frames : int
+        Frames per N (``replicate run``'s quick default films 4,000: the
+        calibration on the first frame is a fixed cost shared by them).
+    pipeline_detector : str
+        The pipeline's detector (``PipelineOptions.detector``).
+    pipeline_speed_m_s : float
+        The cluster's rim speed (the motion blur's length).
 
     Returns
     -------
@@ -270,6 +332,13 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
     for e in corpus_effects:
         if e not in C.EFFECTS:
             raise ValueError(f"corpus effect {e!r} is not allowed: one of {sorted(C.EFFECTS)}")
+    if pipeline_detector not in DETECTORS:
+        raise ValueError(f"pipeline_detector {pipeline_detector!r} is not allowed: one of "
+                         f"{sorted(DETECTORS)}")
+    if any(not (isinstance(n, (int, np.integer)) and n >= 1) for n in pipeline_ns):
+        raise ValueError(f"pipeline_ns = {tuple(pipeline_ns)!r}; allowed: ints >= 1")
+    if pipeline_ns and pipeline_frames < 2:
+        raise ValueError(f"pipeline_frames = {pipeline_frames}; allowed: >= 2")
     if n_frames < 1 or repeat < 1 or corpus_frames < 0:
         raise ValueError(f"n_frames = {n_frames}, repeat = {repeat}, corpus_frames = "
                          f"{corpus_frames}; allowed: >= 1, >= 1, >= 0")
@@ -280,13 +349,15 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
     if progress:
         from tqdm.auto import tqdm
 
-        n_work = len(effects) * (1 + len(detectors))
+        n_work = len(effects) * (1 + len(detectors)) + len(pipeline_ns)
         if corpus_frames:
             n_work += len(corpus_effects) * (1 + len(detectors))
         bar = tqdm(total=n_work, desc="bench track")
     try:
-        rows = _camera_rows(n_frames, n_white, detectors, effects, seed, repeat, trackpy_frames,
-                            speed_m_s, camera, bar)
+        rows = _pipeline_rows(tuple(pipeline_ns), pipeline_frames, camera, pipeline_detector,
+                              pipeline_speed_m_s, seed, repeat, bar)
+        rows += _camera_rows(n_frames, n_white, detectors, effects, seed, repeat,
+                             trackpy_frames, speed_m_s, camera, bar)
         if corpus_frames:
             rows += _corpus_rows(corpus_frames, detectors, corpus_effects, seed, repeat,
                                  trackpy_frames, bar, corpus_folder,
@@ -339,9 +410,23 @@ def plot_bench(df: pd.DataFrame, path) -> str:
                        label="tracer at the wall")]
     axes[0].legend(handles=handles, fontsize=7, ncol=2)
     bx = axes[-1]
-    bx.barh(ren["effect"], ren["us_per_frame"], color="0.5")
-    bx.set_xlabel("render time per 256 x 256 frame (us, one core)")
-    bx.set_title("Synthetic camera cost per effect")
+    labels = list(ren["effect"])
+    cost = list(ren["us_per_frame"])
+    shade = ["0.6"] * len(labels)
+    pipe = df[df["kind"] == "pipeline"]
+    for _, row in pipe.iterrows():
+        track = row["detector"] != "render"
+        labels.append(f"N={int(row['n_spheres'])} " + ("render+track" if track else "render"))
+        cost.append(row["us_per_frame"])
+        shade.append("tab:blue" if track else "tab:cyan")
+    bx.barh(labels, cost, color=shade)
+    if len(pipe):
+        # issue 13's goals: the camera at >= 5,000 frames/s, render + track >= 3,000
+        bx.axvline(200.0, color="tab:cyan", ls="--", lw=0.8)
+        bx.axvline(1e6 / 3000, color="tab:blue", ls="--", lw=0.8)
+    bx.set_xlabel("time per 256 x 256 frame (us, one core)")
+    bx.set_title("Synthetic camera per effect; the pipeline's\n"
+                 "blur + noise (+ track) at N spheres (dashed: goals)")
     bx.invert_yaxis()
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -9,7 +9,11 @@ max error (px against exact ground truth) for all frames and for the wall
 frames, detection rate, false detections on frames without a tracer,
 ambiguous frames flagged, and microseconds per frame on one core; then the
 synthetic camera's cost per effect and the ring calibration's error on the
-independent setups.
+independent setups. The camera section ends with the pipeline's own load:
+its camera (blur + noise) alone and ``vision.render_and_track`` (what
+``replicate run`` calls: render, calibrate, track) at N = 20, 41, 78 spheres,
+in microseconds per frame and frames per second on one core; a run's record
+``frames_per_s`` is the second of these for its N.
 
 Files are written only where asked: ``--out DIR`` writes DIR/bench_track.png
 and DIR/bench_track.csv; ``--plot PATH`` / ``--csv PATH`` name them one by
@@ -30,6 +34,10 @@ def add_parser(bench_subparsers):
     p.add_argument("--effects", default=None, help="comma-separated (default: all)")
     p.add_argument("--corpus-effects", default=None,
                    help="comma-separated independent-corpus effects (default: all)")
+    p.add_argument("--pipeline-n", default="20,41,78", metavar="LIST",
+                   help="scene sizes N for the pipeline's render (+ track) rows ('' = none)")
+    p.add_argument("--pipeline-frames", type=int, default=2000,
+                   help="frames per N for the pipeline rows")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, metavar="DIR",
@@ -43,14 +51,22 @@ def add_parser(bench_subparsers):
 def run(args) -> int:
     from pathlib import Path
 
+    import numpy as np
     import pandas as pd
 
+    from replicate.pipeline import PipelineOptions
     from vision.bench import CORPUS_EFFECTS, DEFAULT_DETECTORS, EFFECTS, bench_track, plot_bench
 
     detectors = args.detectors.split(",") if args.detectors else DEFAULT_DETECTORS
     effects = args.effects.split(",") if args.effects else tuple(EFFECTS)
     corpus_effects = (args.corpus_effects.split(",") if args.corpus_effects
                       else CORPUS_EFFECTS)
+    try:
+        pipeline_ns = tuple(int(v) for v in args.pipeline_n.split(",") if v.strip())
+    except ValueError:
+        print(f"replicate bench track: --pipeline-n {args.pipeline_n!r}: give N as integers, "
+              "e.g. 20,41,78")
+        return 2
     plot, csv = args.plot, args.csv
     if args.out is not None:
         out = Path(args.out)
@@ -59,7 +75,9 @@ def run(args) -> int:
         csv = csv or str(out / "bench_track.csv")
     df = bench_track(n_frames=args.frames, n_white=args.white, detectors=detectors,
                      effects=effects, seed=args.seed, repeat=args.repeat, progress=True,
-                     corpus_frames=args.corpus_frames, corpus_effects=corpus_effects)
+                     corpus_frames=args.corpus_frames, corpus_effects=corpus_effects,
+                     pipeline_ns=pipeline_ns, pipeline_frames=args.pipeline_frames,
+                     pipeline_detector=PipelineOptions().detector)
     cols = ["detector", "effect", "subset", "rms_px", "max_px", "detect_rate",
             "false_detections", "n_false_frames", "ambiguous_flagged", "n_two_frames",
             "us_per_frame"]
@@ -75,6 +93,15 @@ def run(args) -> int:
         ren = df[df["kind"] == "render"][["effect", "us_per_frame", "frames_per_s"]]
         print("\nrender cost per frame:")
         print(ren.to_string(index=False))
+        pipe = df[df["kind"] == "pipeline"]
+        if len(pipe):
+            print("\nthe pipeline's camera (blur + noise) and render + track "
+                  "(vision.render_and_track, as in replicate run), one core; "
+                  "goals 5,000 and 3,000 frames/s:")
+            show = pipe.assign(stage=np.where(pipe["detector"] == "render", "render",
+                                              "render+track (" + pipe["detector"] + ")"))
+            print(show[["n_spheres", "stage", "n_frames", "us_per_frame", "us_per_frame_median",
+                        "frames_per_s"]].to_string(index=False))
         cal = df[df["kind"] == "calibrate"]
         if len(cal):
             print("\nring calibration on the independent setups (error vs the exact ellipse):")
