@@ -540,19 +540,42 @@ def _copy(src, dst):
         d[p] = s[p]
 
 
+@njit(cache=True, inline="always")
+def _sub_positions(pos_px, vel_px, tk, out):
+    """out[s, q] = pos_px[s] + vel_px[s] * tk[q]: sphere s at sub-exposure q, px.
+
+    pos_px, vel_px : (N, 2) px, px/s; tk : (K,) s; out : (N, K, 2).
+    """
+    for s in range(out.shape[0]):
+        for q in range(out.shape[1]):
+            out[s, q, 0] = pos_px[s, 0] + vel_px[s, 0] * tk[q]
+            out[s, q, 1] = pos_px[s, 1] + vel_px[s, 1] * tk[q]
+
+
+@njit(cache=True, inline="always")
+def _all_finite(a):
+    for v in a.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
+
+
 @functools.lru_cache(maxsize=None)
 def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
     """The per-frame kernels with the camera's effect choices frozen.
 
     Returns ``(draw, quantise, render_block)``:
 
-    draw(buf, albedo, sub_white, skip, sub_tracer, tracer_ok, geometry, levels)
-        buf = albedo with the white spheres and the tracer drawn in.
+    draw(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels)
+        buf = albedo with the white spheres and the tracer drawn in, one frame:
+        pos_px, vel_px (N, 2) px and px/s; sub-exposure times tk (K,) s for the
+        tracer, tk_white (K_white,) s for the white spheres; tracer = -1: none.
     quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out)
         ``_quantise`` with these choices.
-    render_block(buf, albedo, gain, sub_white, skip, sub_tracer, tracer_ok,
-                 geometry, levels, sigma, tab_a, tab_b, seed, frame0, out)
-        draw + quantise for frames out[0 .. F-1] (one call for F frames).
+    render_block(buf, albedo, gain, pos_px, vel_px, tk, tk_white, tracer, geometry,
+                 levels, sigma, tab_a, tab_b, seed, frame0, out)
+        draw + quantise for frames out[0 .. F-1] (pos_px, vel_px (F, N, 2)), one
+        call for F frames.
 
     geometry = (r, outline_w, hl_dx, hl_dy, hl_sigma) px; levels =
     (white_contrast, outline_depth, tracer_level, hl_peak) grey levels.
@@ -560,34 +583,42 @@ def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
     """
     WHITE, OUTLINE, NOISE, GAIN = bool(white), bool(outline), bool(noise), bool(use_gain)
 
-    @njit(cache=True)
-    def draw(buf, albedo, sub_white, skip, sub_tracer, tracer_ok, geometry, levels):
+    @njit(cache=True, inline="always")
+    def draw_into(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
+                  sub_white, sub_tracer):
         r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
         contrast, outline_depth, tracer_level, hl_peak = levels
         _copy(albedo, buf)
         if WHITE:
-            _draw_white(buf, sub_white, skip, r, contrast, outline_depth, outline_w,
+            _sub_positions(pos_px, vel_px, tk_white, sub_white)
+            _draw_white(buf, sub_white, tracer, r, contrast, outline_depth, outline_w,
                         OUTLINE)
-        if tracer_ok:
-            _draw_tracer(buf, sub_tracer, r, tracer_level, hl_peak, hl_dx, hl_dy, hl_sigma)
+        if tracer >= 0:
+            _sub_positions(pos_px[tracer:tracer + 1], vel_px[tracer:tracer + 1], tk,
+                           sub_tracer)
+            if _all_finite(sub_tracer):
+                _draw_tracer(buf, sub_tracer[0], r, tracer_level, hl_peak, hl_dx, hl_dy,
+                             hl_sigma)
+
+    @njit(cache=True)
+    def draw(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels):
+        sub_white = np.empty((pos_px.shape[0], tk_white.shape[0], 2))
+        sub_tracer = np.empty((1, tk.shape[0], 2))
+        draw_into(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
+                  sub_white, sub_tracer)
 
     @njit(cache=True)
     def quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out):
         _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out, NOISE, GAIN)
 
     @njit(cache=True)
-    def render_block(buf, albedo, gain, sub_white, skip, sub_tracer, tracer_ok, geometry,
+    def render_block(buf, albedo, gain, pos_px, vel_px, tk, tk_white, tracer, geometry,
                      levels, sigma, tab_a, tab_b, seed, frame0, out):
-        r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
-        contrast, outline_depth, tracer_level, hl_peak = levels
+        sub_white = np.empty((pos_px.shape[1], tk_white.shape[0], 2))
+        sub_tracer = np.empty((1, tk.shape[0], 2))
         for f in range(out.shape[0]):
-            _copy(albedo, buf)
-            if WHITE:
-                _draw_white(buf, sub_white[f], skip, r, contrast, outline_depth,
-                            outline_w, OUTLINE)
-            if tracer_ok[f]:
-                _draw_tracer(buf, sub_tracer[f], r, tracer_level, hl_peak, hl_dx, hl_dy,
-                             hl_sigma)
+            draw_into(buf, albedo, pos_px[f], vel_px[f], tk, tk_white, tracer, geometry,
+                      levels, sub_white, sub_tracer)
             _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame0 + f, out[f], NOISE, GAIN)
 
     return draw, quantise, render_block
@@ -655,13 +686,22 @@ def _check_positions(pos_m, vel_m_s, tracer, camera):
     return pos, vel
 
 
+def _exposure_times(vel_px_s, camera) -> np.ndarray:
+    """(K,) s: the sub-exposure times relative to the frame time, evenly spaced
+    over the exposure, K such that the fastest sphere moves <= 0.25 px between
+    two (at most 64); [0] without motion."""
+    if vel_px_s is None or camera.exposure_s == 0:
+        return np.zeros(1)
+    disp = np.nanmax(np.hypot(vel_px_s[..., 0], vel_px_s[..., 1])) * camera.exposure_s
+    k = int(min(max(math.ceil(disp / 0.25) + 1, 1), 64)) if np.isfinite(disp) else 1
+    return camera.exposure_s * ((np.arange(k) + 0.5) / k - 0.5)
+
+
 def _sub_positions_px(pos_px, vel_px_s, camera):
     """(T, N, 2) px (+ velocities in px/s) -> (T, N, K, 2) sub-positions."""
     if vel_px_s is None or camera.exposure_s == 0:
         return pos_px[:, :, None, :]
-    disp = np.nanmax(np.hypot(vel_px_s[..., 0], vel_px_s[..., 1])) * camera.exposure_s
-    k = int(min(max(math.ceil(disp / 0.25) + 1, 1), 64)) if np.isfinite(disp) else 1
-    tk = camera.exposure_s * ((np.arange(k) + 0.5) / k - 0.5)
+    tk = _exposure_times(vel_px_s, camera)
     return pos_px[:, :, None, :] + vel_px_s[:, :, None, :] * tk[None, None, :, None]
 
 
@@ -728,36 +768,31 @@ def _render_iter(pos, vel, tracer, camera, chunk, first_frame=0):
     seed = int(camera.seed) & 0xFFFFFFFFFFFFFFFF
     buf = np.empty_like(albedo)
     for c0 in range(0, pos.shape[0], chunk):
-        pos_px = camera.to_px(pos[c0:c0 + chunk])
+        pos_px = np.ascontiguousarray(camera.to_px(pos[c0:c0 + chunk]))
         vel_px = None
         if vel is not None:
             vel_px = np.empty_like(pos_px)
             vel_px[..., 0] = k_mm * vel[c0:c0 + chunk, :, 0]
             vel_px[..., 1] = -k_mm * vel[c0:c0 + chunk, :, 1]
-        sub = np.ascontiguousarray(_sub_positions_px(pos_px, vel_px, camera))
+        if vel_px is None or camera.exposure_s == 0:  # no motion drawn
+            vel_px = np.zeros_like(pos_px)
+        tk = _exposure_times(vel_px, camera)
         # Faint white spheres need no fine time sampling: at most 4 sub-positions.
-        stride = -(-sub.shape[2] // 4)
-        sub_white = np.ascontiguousarray(sub[:, :, stride // 2::stride]) if stride > 1 else sub
-        n_frames = sub.shape[0]
-        if skip >= 0:
-            sub_tracer = np.ascontiguousarray(sub[:, skip])
-            tracer_ok = np.isfinite(sub_tracer).all(axis=(1, 2))
-        else:
-            sub_tracer = np.zeros((n_frames, 1, 2))
-            tracer_ok = np.zeros(n_frames, np.bool_)
+        stride = -(-tk.shape[0] // 4)
+        tk_white = np.ascontiguousarray(tk[stride // 2::stride]) if stride > 1 else tk
+        n_frames = pos_px.shape[0]
         if not defocus:
             for b0 in range(0, n_frames, _BLOCK):
                 b1 = min(b0 + _BLOCK, n_frames)
                 block = np.empty((b1 - b0, h, w), np.uint8)
-                render_block(buf, albedo, gain_arr, sub_white[b0:b1], skip,
-                             sub_tracer[b0:b1], tracer_ok[b0:b1], geometry, levels, sigma,
-                             tab_a, tab_b, seed, first_frame + c0 + b0, block)
+                render_block(buf, albedo, gain_arr, pos_px[b0:b1], vel_px[b0:b1], tk, tk_white,
+                             skip, geometry, levels, sigma, tab_a, tab_b, seed,
+                             first_frame + c0 + b0, block)
                 for out in block:
                     yield _jpeg(out, camera.jpeg_quality, cv2) if camera.jpeg_quality else out
             continue
         for f in range(n_frames):
-            draw(buf, albedo, sub_white[f], skip, sub_tracer[f], tracer_ok[f], geometry,
-                 levels)
+            draw(buf, albedo, pos_px[f], vel_px[f], tk, tk_white, skip, geometry, levels)
             lit = buf * gain if use_gain else buf
             lit = cv2.GaussianBlur(lit, (0, 0), camera.defocus_sigma_px,
                                    borderType=cv2.BORDER_REPLICATE)
