@@ -145,3 +145,22 @@ def test_render_and_track_follows_the_tracer_of_a_swirling_cluster():
     assert err_mm.max() < 1.0 / cam.px_per_mm
     with pytest.raises(ValueError, match="no time steps"):
         render_and_track(pos[:0], 0, cam, vel[:0])
+
+
+def test_frame_kernels_load_from_the_disk_cache_in_a_new_process(tmp_path):
+    # Each pipeline worker is a new process: the camera's kernels must load from
+    # numba's disk cache, not compile again (seconds per worker). A second process
+    # rendering the same effects saves nothing new to the cache.
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, vision; p, v = vision.random_scenes(2, 3, speed_m_s=0.1); "
+            "list(vision.render_frames(p, 0, vision.Camera(motion_blur=True, noise_sigma=2.0), v))")
+    env = dict(os.environ, NUMBA_DEBUG_CACHE="1", NUMBA_CACHE_DIR=str(tmp_path))
+    runs = [subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           check=True) for _ in range(2)]
+    assert "data saved" in runs[0].stdout
+    saved = [line for line in runs[1].stdout.splitlines()
+             if "data saved" in line and "vision" in line.replace("\\", "/")]
+    assert saved == []

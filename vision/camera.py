@@ -560,6 +560,28 @@ def _all_finite(a):
     return True
 
 
+@njit(cache=True, inline="always")
+def _draw_frame(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
+                sub_white, sub_tracer, white, outline):
+    """buf = albedo with the white spheres (if ``white``) and the tracer drawn in.
+
+    pos_px, vel_px : (N, 2) px, px/s; tk, tk_white : (K,), (K_white,) s, the
+    sub-exposure times of the tracer and of the white spheres; tracer : index,
+    -1 = none; sub_white (N, K_white, 2), sub_tracer (1, K, 2): scratch.
+    white, outline : bool constants where this is compiled.
+    """
+    r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
+    contrast, outline_depth, tracer_level, hl_peak = levels
+    _copy(albedo, buf)
+    if white:
+        _sub_positions(pos_px, vel_px, tk_white, sub_white)
+        _draw_white(buf, sub_white, tracer, r, contrast, outline_depth, outline_w, outline)
+    if tracer >= 0:
+        _sub_positions(pos_px[tracer:tracer + 1], vel_px[tracer:tracer + 1], tk, sub_tracer)
+        if _all_finite(sub_tracer):
+            _draw_tracer(buf, sub_tracer[0], r, tracer_level, hl_peak, hl_dx, hl_dy, hl_sigma)
+
+
 @functools.lru_cache(maxsize=None)
 def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
     """The per-frame kernels with the camera's effect choices frozen.
@@ -581,31 +603,16 @@ def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
     (white_contrast, outline_depth, tracer_level, hl_peak) grey levels.
     An effect that is off is compiled out, not tested per pixel.
     """
+    # The kernels close over these four constants only (numba keys their disk cache on
+    # the values closed over; a closed-over function would change that key per process).
     WHITE, OUTLINE, NOISE, GAIN = bool(white), bool(outline), bool(noise), bool(use_gain)
-
-    @njit(cache=True, inline="always")
-    def draw_into(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
-                  sub_white, sub_tracer):
-        r, outline_w, hl_dx, hl_dy, hl_sigma = geometry
-        contrast, outline_depth, tracer_level, hl_peak = levels
-        _copy(albedo, buf)
-        if WHITE:
-            _sub_positions(pos_px, vel_px, tk_white, sub_white)
-            _draw_white(buf, sub_white, tracer, r, contrast, outline_depth, outline_w,
-                        OUTLINE)
-        if tracer >= 0:
-            _sub_positions(pos_px[tracer:tracer + 1], vel_px[tracer:tracer + 1], tk,
-                           sub_tracer)
-            if _all_finite(sub_tracer):
-                _draw_tracer(buf, sub_tracer[0], r, tracer_level, hl_peak, hl_dx, hl_dy,
-                             hl_sigma)
 
     @njit(cache=True)
     def draw(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels):
         sub_white = np.empty((pos_px.shape[0], tk_white.shape[0], 2))
         sub_tracer = np.empty((1, tk.shape[0], 2))
-        draw_into(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
-                  sub_white, sub_tracer)
+        _draw_frame(buf, albedo, pos_px, vel_px, tk, tk_white, tracer, geometry, levels,
+                    sub_white, sub_tracer, WHITE, OUTLINE)
 
     @njit(cache=True)
     def quantise(buf, gain, sigma, tab_a, tab_b, seed, frame, out):
@@ -617,8 +624,8 @@ def _frame_kernels(white: bool, outline: bool, noise: bool, use_gain: bool):
         sub_white = np.empty((pos_px.shape[1], tk_white.shape[0], 2))
         sub_tracer = np.empty((1, tk.shape[0], 2))
         for f in range(out.shape[0]):
-            draw_into(buf, albedo, pos_px[f], vel_px[f], tk, tk_white, tracer, geometry,
-                      levels, sub_white, sub_tracer)
+            _draw_frame(buf, albedo, pos_px[f], vel_px[f], tk, tk_white, tracer, geometry,
+                        levels, sub_white, sub_tracer, WHITE, OUTLINE)
             _quantise(buf, gain, sigma, tab_a, tab_b, seed, frame0 + f, out[f], NOISE, GAIN)
 
     return draw, quantise, render_block
