@@ -26,6 +26,7 @@ def test_bench_tiny_case(tmp_path):
     pipe = df[df.kind == "pipeline"]
     assert list(pipe["detector"]) == ["render", "paper"] and (pipe["n_spheres"] == 4).all()
     assert (pipe["frames_per_s"] > 0).all() and (pipe["n_frames"] == 6).all()
+    assert (pipe["cpu_us_per_frame"] > 0).all()
     path = plot_bench(df, tmp_path / "b.png")
     assert (tmp_path / "b.png").stat().st_size > 1000 and path.endswith("b.png")
 

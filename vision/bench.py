@@ -21,8 +21,10 @@ bench_track(n_frames=300, n_white=12, detectors=..., effects=..., seed=0,
     detector "render" = frames rendered and dropped (streamed), detector
     "paper" (the pipeline's) = ``vision.render_and_track``, the function
     the pipeline calls (render, calibrate on the first frame, track, the
-    Track built); us_per_frame, frames_per_s (best of ``repeat``) and
-    us_per_frame_median.
+    Track built); us_per_frame, frames_per_s (wall clock, best of
+    ``repeat``, the clock of a run's record ``frames_per_s``),
+    us_per_frame_median and cpu_us_per_frame (this thread's CPU time, best
+    of ``repeat``: what a busy machine's other work leaves out).
     kind "calibrate": ring-calibration error on each independent setup.
 plot_bench(df, path) -> path
     RMS error per detector and effect, the two corpora side by side, all
@@ -79,7 +81,7 @@ _COLUMNS = ["kind", "corpus", "detector", "effect", "subset", "rms_px", "max_px"
             "bias_y_px", "detect_rate", "false_detections", "n_false_frames",
             "ambiguous_flagged", "n_two_frames", "n_frames", "us_per_frame", "frames_per_s",
             "setup", "err_cx_px", "err_cy_px", "err_scale", "sigma_c_px", "sigma_scale",
-            "axis_ratio", "n_spheres", "us_per_frame_median"]
+            "axis_ratio", "n_spheres", "us_per_frame_median", "cpu_us_per_frame"]
 
 
 def _have_trackpy() -> bool:
@@ -252,17 +254,20 @@ def _pipeline_rows(ns, n_frames, camera, detector, speed_m_s, seed, repeat, bar)
 
         render_and_track(pos[:2], 0, cam, vel[:2], detector=detector)  # compile, cache
         times = {"render": [], detector: []}
+        cpu = {"render": [], detector: []}
         for _ in range(repeat):  # interleaved, so that a busy spell hits both
             for name, fn in (("render", render_only), (detector, render_track)):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 fn()
                 times[name].append(time.perf_counter() - t0)
+                cpu[name].append(time.thread_time() - c0)
         for name, ts in times.items():
             best = min(ts)
             rows.append(dict(kind="pipeline", corpus="camera", detector=name,
                              effect=PIPELINE_EFFECT, n_spheres=n, n_frames=n_frames,
                              us_per_frame=1e6 * best / n_frames, frames_per_s=n_frames / best,
-                             us_per_frame_median=1e6 * float(np.median(ts)) / n_frames))
+                             us_per_frame_median=1e6 * float(np.median(ts)) / n_frames,
+                             cpu_us_per_frame=1e6 * min(cpu[name]) / n_frames))
         if bar is not None:
             bar.update()
     return rows
@@ -274,7 +279,7 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
                 camera: Camera = Camera(), progress: bool = False,
                 corpus_frames: int = 28, corpus_effects=CORPUS_EFFECTS,
                 corpus_folder=None, corpus_setups=None, pipeline_ns=PIPELINE_NS,
-                pipeline_frames: int = 2000, pipeline_detector: str = "paper",
+                pipeline_frames: int = 4000, pipeline_detector: str = "paper",
                 pipeline_speed_m_s: float = 0.1) -> pd.DataFrame:
     """Accuracy and speed of each detector on both corpora, render and calibration.
 
@@ -308,8 +313,9 @@ def bench_track(n_frames: int = 300, n_white: int = 12, detectors=DEFAULT_DETECT
     pipeline_ns : sequence of int
         Scene sizes N for the "pipeline" rows (() = none).
     pipeline_frames : int
-        Frames per N (``replicate run``'s quick default films 4,000: the
-        calibration on the first frame is a fixed cost shared by them).
+        Frames per N: 4,000, as ``replicate run``'s quick default films (80 s
+        at 50 frames/s); the calibration on the first frame is a fixed cost
+        shared by them.
     pipeline_detector : str
         The pipeline's detector (``PipelineOptions.detector``).
     pipeline_speed_m_s : float
@@ -425,8 +431,8 @@ def plot_bench(df: pd.DataFrame, path) -> str:
         bx.axvline(200.0, color="tab:cyan", ls="--", lw=0.8)
         bx.axvline(1e6 / 3000, color="tab:blue", ls="--", lw=0.8)
     bx.set_xlabel("time per 256 x 256 frame (us, one core)")
-    bx.set_title("Synthetic camera per effect; the pipeline's\n"
-                 "blur + noise (+ track) at N spheres (dashed: goals)")
+    bx.set_title("Camera cost per effect; the pipeline's\n"
+                 "camera (+ track) at N spheres; dashed: goals", fontsize=10)
     bx.invert_yaxis()
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -41,6 +41,14 @@ frame time: sub-positions p + v (t_k - t), t_k evenly spaced over the
 exposure, spaced <= 0.25 px apart. For uniform motion the blurred image's
 centroid is then exactly the position at the frame time, which is what
 ``tracer_truth_px`` returns.
+
+Cost. Frames are rendered 16 at a time by one compiled kernel per set of
+effects (``_frame_kernels``: an effect that is off is compiled out); the
+sub-positions are computed inside it, the quantiser and the noise are one
+branch-free vector loop. Most of what remains is the white spheres' rim
+bands (a square root per rim pixel and sub-position); ``replicate bench
+track`` measures the pipeline's camera at N = 20, 41, 78 spheres. The frames
+are bit-identical to those of the per-frame code before (golden tests).
 """
 
 from __future__ import annotations

@@ -36,8 +36,8 @@ def add_parser(bench_subparsers):
                    help="comma-separated independent-corpus effects (default: all)")
     p.add_argument("--pipeline-n", default="20,41,78", metavar="LIST",
                    help="scene sizes N for the pipeline's render (+ track) rows ('' = none)")
-    p.add_argument("--pipeline-frames", type=int, default=2000,
-                   help="frames per N for the pipeline rows")
+    p.add_argument("--pipeline-frames", type=int, default=4000,
+                   help="frames per N for the pipeline rows (4000: replicate run's 80 s)")
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=None, metavar="DIR",
@@ -97,11 +97,12 @@ def run(args) -> int:
         if len(pipe):
             print("\nthe pipeline's camera (blur + noise) and render + track "
                   "(vision.render_and_track, as in replicate run), one core; "
-                  "goals 5,000 and 3,000 frames/s:")
+                  "goals 5,000 and 3,000 frames/s (frames_per_s: wall clock, best of "
+                  "--repeat; cpu_us: this thread's CPU time):")
             show = pipe.assign(stage=np.where(pipe["detector"] == "render", "render",
                                               "render+track (" + pipe["detector"] + ")"))
             print(show[["n_spheres", "stage", "n_frames", "us_per_frame", "us_per_frame_median",
-                        "frames_per_s"]].to_string(index=False))
+                        "cpu_us_per_frame", "frames_per_s"]].to_string(index=False))
         cal = df[df["kind"] == "calibrate"]
         if len(cal):
             print("\nring calibration on the independent setups (error vs the exact ellipse):")
