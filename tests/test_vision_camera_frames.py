@@ -13,8 +13,10 @@ from vision.synthetic import cluster_scenes
 
 # sha256 (first 32 hex digits) of np.stack(frames).tobytes(), rendered by main at
 # f37dd25, before frames were rendered in blocks by one kernel per effect set. The
-# camera's arithmetic is IEEE double (sqrt, asin, exp; no fastmath), so these hold
-# on any x86-64; a deliberate change to how frames look must update them and say so.
+# camera's arithmetic is IEEE double without fastmath; only asin / exp come from the
+# platform's math library, whose last bit could differ on another one (then a rim
+# pixel may round the other way). A deliberate change to how frames look must update
+# these and say so.
 GOLDEN = {
     "pipeline": "60fc2caa27f307bf8757b14546ca9f48",
     "clean": "c8d184b9e9e7e1663a1a64b3ba753b28",
