@@ -2,8 +2,8 @@
 speed-up), closed forms for what a sphere adds and what the blur keeps, the noise's
 model per grey level, and the pipeline's render -> track."""
 
-import hashlib
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,18 +11,19 @@ import pytest
 from vision import Camera, SyntheticVideo, random_scenes, render_and_track, render_frames
 from vision.synthetic import cluster_scenes
 
-# sha256 (first 32 hex digits) of np.stack(frames).tobytes(), rendered by main at
-# f37dd25, before frames were rendered in blocks by one kernel per effect set. The
-# camera's arithmetic is IEEE double without fastmath; only asin / exp come from the
-# platform's math library, whose last bit could differ on another one (then a rim
-# pixel may round the other way). A deliberate change to how frames look must update
-# these and say so.
-GOLDEN = {
-    "pipeline": "60fc2caa27f307bf8757b14546ca9f48",
-    "clean": "c8d184b9e9e7e1663a1a64b3ba753b28",
-    "effects": "df73be0af3721387d80f71b3b6629c75",
-    "defocus": "e6189aa9ca8e3e80b06cac1e07209a6a",
-}
+# The golden frames: per 16x16-pixel block, the sum of the grey values of each frame
+# (tests/data/camera_golden_blocks.npz, 20 frames per case), rendered by main at
+# f37dd25, before frames were rendered in blocks by one kernel per effect set (the
+# frames after were bit-identical: sha256 60fc2caa..., c8d184b9..., df73be0a...,
+# e6189aa9... for pipeline, clean, effects, defocus). Block sums, not a digest: the
+# camera's arithmetic is IEEE double without fastmath, but asin / exp come from the
+# platform's math library, whose last bit may differ on another machine and round a
+# rim pixel the other way (one grey level in one pixel). A real change of how frames
+# look moves rim blocks by far more: every sphere shifted by 0.02 px, by up to 56-58;
+# by 0.05 px, 139-143 (measured on the clean and pipeline cases). A deliberate change
+# must regenerate the file and say so.
+GOLDEN_BLOCKS = Path(__file__).parent / "data" / "camera_golden_blocks.npz"
+GOLDEN = ("clean", "defocus", "effects", "pipeline")
 
 
 def _golden_case(name):
@@ -37,11 +38,17 @@ def _golden_case(name):
     return pos, vel, cam
 
 
-@pytest.mark.parametrize("name", sorted(GOLDEN))
+@pytest.mark.parametrize("name", GOLDEN)
 def test_frames_are_those_main_rendered_before_the_speed_up(name):
     pos, vel, cam = _golden_case(name)
     frames = np.stack(list(render_frames(pos, 0, cam, vel)))
-    assert hashlib.sha256(frames.tobytes()).hexdigest()[:32] == GOLDEN[name]
+    blocks = frames.reshape(len(frames), 16, 16, 16, 16).astype(np.int64).sum(axis=(2, 4))
+    golden = np.load(GOLDEN_BLOCKS)[name].astype(np.int64)
+    assert blocks.shape == golden.shape
+    difference = np.abs(blocks - golden)
+    # measured on this machine: 0 everywhere (the frames are bit-identical)
+    assert difference.max() <= 16, np.unravel_index(difference.argmax(), difference.shape)
+    assert difference.mean() <= 0.5
 
 
 def test_frames_do_not_depend_on_the_block_they_are_rendered_in():
