@@ -133,7 +133,7 @@ def aggregate(records: pd.DataFrame) -> pd.DataFrame:
                 continue
             col = pd.to_numeric(g[c], errors="coerce")
             if col.notna().any():
-                row[c] = float(col.sum() if c in ("wall_sim_s", "wall_track_s", "wall_analysis_s",
+                row[c] = float(col.sum() if c in ("wall_sim_s", "wall_track_s", "cpu_track_s", "wall_analysis_s",
                                                    "wall_total_s", "n_steps", "frames_tracked")
                                else col.mean())
         rows.append(row)

@@ -40,7 +40,8 @@ EXTRA_COLUMNS = [
     "seed", "tracer_index", "tracer_r0_m", "protocol", "integrator", "sim_dt_s", "relax_s",
     "record_s", "r_mean_m", "r95_m", "centre_density_ratio", "n_rings", "ring_contrast",
     "wall_sim_s", "wall_track_s", "wall_analysis_s", "wall_total_s", "n_steps", "us_per_step",
-    "frames_tracked", "frames_per_s", "scene_digest", "key", "error",
+    "frames_tracked", "frames_per_s", "cpu_track_s", "frames_per_cpu_s", "scene_digest", "key",
+    "error",
 ]
 
 
@@ -200,12 +201,16 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
     tracer = choose_tracer(pos[0])
     say("render+track")
     t1 = time.perf_counter()
+    # this thread's CPU time beside the wall clock: on a shared machine the wall clock
+    # says how busy the machine was, the CPU time what filming and tracking cost
+    c1 = time.thread_time()
     camera = options.camera(scene)
     # frames streamed into the tracker, calibrated from the first frame's dark ring as in
     # the experiment (the function `replicate bench track` times for its pipeline rows)
     track = vision.render_and_track(pos, tracer, camera, vel_m_s=vel, detector=options.detector,
                                     frame_interval_s=scene.run.sample_interval)
     t_track = time.perf_counter() - t1
+    c_track = time.thread_time() - c1
 
     say("analysis")
     t2 = time.perf_counter()
@@ -239,6 +244,7 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
         wall_total_s=time.perf_counter() - t_start, n_steps=float(steps),
         us_per_step=1e6 * t_sim / max(steps, 1), frames_tracked=float(len(track)),
         frames_per_s=len(track) / t_track if t_track > 0 else math.nan,
+        cpu_track_s=c_track, frames_per_cpu_s=len(track) / c_track if c_track > 0 else math.nan,
         scene_digest=scene.digest(), key="", error="",
     )
     arrays = {

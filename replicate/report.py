@@ -328,7 +328,8 @@ def write_report(out, spec, outcome=None, *, paper_values=None, restitution=None
     ctab = claims_table(claims)
 
     cost_cols = ["N", "seed", "n_steps", "wall_sim_s", "us_per_step", "frames_tracked",
-                 "wall_track_s", "frames_per_s", "wall_analysis_s", "wall_total_s"]
+                 "wall_track_s", "frames_per_s", "cpu_track_s", "frames_per_cpu_s", "wall_analysis_s",
+                 "wall_total_s"]
     cost = by_seed[[c for c in cost_cols if c in by_seed]] if len(by_seed) else pd.DataFrame()
     _write_table(by_seed, rep / "tables", "results_by_seed")
     _write_table(table, rep / "tables", "results")

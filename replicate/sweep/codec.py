@@ -50,7 +50,7 @@ __all__ = ["CorruptResult", "COST_COLUMNS", "encode_point", "decode_point", "sig
 
 #: Record columns that measure the run's cost, not its physics (differ between reruns).
 COST_COLUMNS = ("wall_sim_s", "wall_track_s", "wall_analysis_s", "wall_total_s", "us_per_step",
-                "frames_per_s")
+                "frames_per_s", "cpu_track_s", "frames_per_cpu_s")
 #: The folder's secret for the keyed checksum.
 KEY_FILE = ".sweep-key"
 #: Allowance for the metadata (record JSON, scene TOML) and the npy headers, bytes.
