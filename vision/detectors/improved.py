@@ -177,156 +177,172 @@ def _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, gap_max, 
     return n
 
 
-@njit(cache=True)
-def _robust_mean(mids, wts, tol):
-    """Weighted mean of the chord midpoints within ``tol`` of their median.
+_MAX_POINTS = 64
 
-    A dust speck or a touching outline inside one chord's edge window moves
-    that chord alone; the median of the chords tells it apart.
+
+@njit(cache=True)
+def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
+                 n_lines, span, wall_px, pts):
+    """Sub-pixel points of the tracer's outline on rows and columns about (x0, y0).
+
+    Lines at integer offsets within +-span r of (x0, y0) (at most ``n_lines``
+    per axis, evenly spaced): there the outline crosses the line at no more
+    than asin(span) from square, so the edge window stays narrow. Each clean
+    end (``_chord``: its window inside the dish and on the frame) is a point
+    pts[k] = (x, y); returns the count.
     """
-    n = mids.shape[0]
-    if n == 0:
-        return NAN
-    med = np.median(mids)
-    s = 0.0
-    sw = 0.0
+    h, w = frame.shape
+    reach = span * r
+    step = max(1, int(math.ceil(2.0 * reach / max(n_lines - 1, 1))))
+    kmax = int(reach / step)
+    n = 0
+    for axis in range(2):
+        base = y0 if axis == 0 else x0
+        c_along = x0 if axis == 0 else y0
+        b0 = int(math.floor(base + 0.5))
+        for k in range(-kmax, kmax + 1):
+            fixed = b0 + k * step
+            lo, hi, on_frame = axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22)
+            if not on_frame or hi - lo < 4:
+                continue
+            d = fixed - base
+            if axis == 0:
+                off, hc = half_chord(d, n11, n12, n22)
+            else:
+                off, hc = half_chord(d, n22, n12, n11)
+            if hc <= 0.0:
+                continue
+            left, right, lok, rok = _chord(frame, axis, fixed, lo, hi, c_along + off, r,
+                                           threshold, m, wall_px)
+            if lok and rok and right - left < 0.3 * hc:
+                continue  # a sliver, not the disc
+            for e in range(2):
+                ok = lok if e == 0 else rok
+                if not ok or n >= pts.shape[0]:
+                    continue
+                pos = left if e == 0 else right
+                if axis == 0:
+                    pts[n, 0] = pos
+                    pts[n, 1] = fixed
+                else:
+                    pts[n, 0] = fixed
+                    pts[n, 1] = pos
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
+    """Centre of the outline of known shape N (free size) through the points.
+
+    Gauss-Newton on the geometric residuals e_i = r (sqrt(q_i) - rho),
+    q_i = (p_i - c)^T N (p_i - c): a uniform error of the edge radius (blur,
+    the sphere's height above the floor) changes rho, not the centre, on a
+    full outline or on an arc. Points farther than max(3 sigma, reject_px)
+    from the outline are left out (a touching sphere, dust, a shadow's edge
+    in the window) and the fit repeated. Returns (x, y, rho, n_used).
+    """
+    cxf = x0
+    cyf = y0
+    rho = 1.0
     for i in range(n):
-        if abs(mids[i] - med) <= tol:
-            s += wts[i] * mids[i]
-            sw += wts[i]
-    return s / sw if sw > 0 else med
-
-
-@njit(cache=True)
-def _from_lengths(fixed, half, nf, kappa):
-    """The centre across a set of full chords from their lengths alone.
-
-    A chord at ``f`` (its line's coordinate) across an ellipse centred at c
-    has half-length h with h^2 = A - kappa (f - c)^2, so
-    h^2 + kappa f^2 = (A - kappa c^2) + 2 kappa c f is linear in f: a least
-    squares line gives c, and A (the outline's size: A = r^2 for a circle).
-    Needs three chords. Returns (c, A).
-    """
-    if nf < 3:
-        return NAN, NAN
-    sf = 0.0
-    sy = 0.0
-    for i in range(nf):
-        sf += fixed[i]
-        sy += half[i] * half[i] + kappa * fixed[i] * fixed[i]
-    mf = sf / nf
-    my = sy / nf
-    sxx = 0.0
-    sxy = 0.0
-    for i in range(nf):
-        df = fixed[i] - mf
-        sxx += df * df
-        sxy += df * (half[i] * half[i] + kappa * fixed[i] * fixed[i] - my)
-    if sxx < 1e-9:
-        return NAN, NAN
-    slope = sxy / sxx
-    c = 0.5 * slope / kappa
-    return c, (my - slope * mf) + kappa * c * c
-
-
-@njit(cache=True, inline="always")
-def _cut_axis(from_lengths, from_ends):
-    """A cut axis' coordinate: the mean of the two estimates where both exist
-    (their errors, from chord-length and edge biases, partly cancel)."""
-    if math.isfinite(from_lengths) and math.isfinite(from_ends):
-        return 0.5 * (from_lengths + from_ends)
-    return from_lengths if math.isfinite(from_lengths) else from_ends
+        keep[i] = True
+    used = n
+    for it in range(8):
+        # normal equations of the linearised residuals
+        a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+        b0 = b1 = b2 = 0.0
+        used = 0
+        for i in range(n):
+            if not keep[i]:
+                continue
+            dx = pts[i, 0] - cxf
+            dy = pts[i, 1] - cyf
+            gx = n11 * dx + n12 * dy
+            gy = n12 * dx + n22 * dy
+            q = dx * gx + dy * gy
+            if q <= 1e-12:
+                continue
+            sq = math.sqrt(q)
+            e = sq - rho
+            jx = -gx / sq
+            jy = -gy / sq
+            a00 += jx * jx
+            a01 += jx * jy
+            a02 -= jx
+            a11 += jy * jy
+            a12 -= jy
+            a22 += 1.0
+            b0 -= jx * e
+            b1 -= jy * e
+            b2 += e
+            used += 1
+        if used < 5:
+            return NAN, NAN, NAN, used
+        # solve the 3 x 3 system (symmetric) by Cramer's rule
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        if abs(det) < 1e-12:
+            return NAN, NAN, NAN, used
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        d0 = (c00 * b0 + c01 * b1 + c02 * b2) / det
+        d1 = (c01 * b0 + c11 * b1 + c12 * b2) / det
+        d2 = (c02 * b0 + c12 * b1 + c22 * b2) / det
+        cxf += d0
+        cyf += d1
+        rho += d2
+        if it >= 2:
+            # reject against the current fit
+            res = np.empty(n)
+            m_ = 0
+            for i in range(n):
+                if keep[i]:
+                    dx = pts[i, 0] - cxf
+                    dy = pts[i, 1] - cyf
+                    q = dx * (n11 * dx + n12 * dy) + dy * (n12 * dx + n22 * dy)
+                    res[m_] = abs(math.sqrt(max(q, 0.0)) - rho) * r
+                    m_ += 1
+            tol = max(3.0 * 1.4826 * np.median(res[:m_]), reject_px)
+            changed = False
+            for i in range(n):
+                if keep[i]:
+                    dx = pts[i, 0] - cxf
+                    dy = pts[i, 1] - cyf
+                    q = dx * (n11 * dx + n12 * dy) + dy * (n12 * dx + n22 * dy)
+                    if abs(math.sqrt(max(q, 0.0)) - rho) * r > tol:
+                        keep[i] = False
+                        changed = True
+            if not changed and abs(d0) + abs(d1) < 1e-4:
+                break
+    return cxf, cyf, rho, used
 
 
 @njit(cache=True)
 def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-            n_chords, step, outlier_px, wall_px):
-    """Sub-pixel centre from chords about (x0, y0); (x, y, ok).
+            n_lines, span, reject_px, wall_px):
+    """Sub-pixel centre from the outline's edge points about (x0, y0); (x, y, ok).
 
-    Each coordinate comes from the midpoints of the chords along it that have
-    two clean ends; where there are none (the tracer against the wall or at
-    the image edge cuts them), from the lengths of the other axis' full
-    chords (``_from_lengths``), else from the clean ends and the outline.
+    Twice: edge points on rows and columns through the current centre, then
+    the outline fitted to them (``_fit_outline``). Where the tracer touches
+    the wall or the image edge the cut ends give no point and the arc that is
+    left fixes the centre.
     """
-    h, w = frame.shape
-    diam = 2.0 * r
-    half = n_chords // 2
-    nmax = 2 * half + 1
-    mids = np.empty((2, nmax))
-    wts = np.empty((2, nmax))
-    fixv = np.empty((2, nmax))
-    lenv = np.empty((2, nmax))
-    one = np.empty((2, 2 * nmax))
-    onew = np.empty((2, 2 * nmax))
-    oside = np.empty((2, 2 * nmax))
-    od = np.empty((2, 2 * nmax))
-    one_est = np.empty(2 * nmax)
-    det = n11 * n22 - n12 * n12
-    kappa0 = det / (n11 * n11)  # rows: half-length^2 falls with the row's offset
-    kappa1 = det / (n22 * n22)
+    pts = np.empty((_MAX_POINTS, 2))
+    keep = np.empty(_MAX_POINTS, np.bool_)
     for it in range(2):
-        nm = np.zeros(2, np.int64)
-        no = np.zeros(2, np.int64)
-        for axis in range(2):
-            base = y0 if axis == 0 else x0
-            c_along = x0 if axis == 0 else y0
-            for k in range(-half, half + 1):
-                fixed = int(math.floor(base + k * step + 0.5))
-                lo, hi, on_frame = axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22)
-                if not on_frame or hi - lo < 4:
-                    continue
-                d = fixed - base
-                if axis == 0:
-                    off, hc = half_chord(d, n11, n12, n22)
-                else:
-                    off, hc = half_chord(d, n22, n12, n11)
-                left, right, lok, rok = _chord(frame, axis, fixed, lo, hi, c_along + off, r,
-                                               threshold, m, wall_px)
-                if lok and rok:
-                    length = right - left
-                    if 0.3 * diam <= length <= diam + 2.0:
-                        mids[axis, nm[axis]] = 0.5 * (left + right) - off
-                        wts[axis, nm[axis]] = length
-                        fixv[axis, nm[axis]] = fixed
-                        lenv[axis, nm[axis]] = 0.5 * length
-                        nm[axis] += 1
-                        continue
-                # One end cut by the wall: keep the clean end, its side and offset.
-                if lok != rok and hc > 0.6 * r:
-                    one[axis, no[axis]] = left - off if lok else right - off
-                    oside[axis, no[axis]] = 1.0 if lok else -1.0
-                    od[axis, no[axis]] = d
-                    no[axis] += 1
-        xn = _robust_mean(mids[0, :nm[0]], wts[0, :nm[0]], outlier_px)
-        yn = _robust_mean(mids[1, :nm[1]], wts[1, :nm[1]], outlier_px)
-        for axis in range(2):
-            if nm[axis] > 0:
-                continue
-            # The cut axis: from the other axis' full chords' lengths, and from the
-            # clean ends with the outline scaled to the size those lengths measure
-            # (a sphere is nearer the camera than the floor the scale is set on).
-            other = 1 - axis
-            kap = kappa1 if axis == 0 else kappa0
-            c_len, a_len = _from_lengths(fixv[other], lenv[other], nm[other], kap)
-            a_model = 1.0 / (n22 if axis == 0 else n11)
-            s2 = 1.0
-            if math.isfinite(a_len) and a_len > 0:
-                s2 = min(max(a_len / a_model, 0.94), 1.06)
-            for k in range(no[axis]):
-                if axis == 0:
-                    off2, hc2 = half_chord(od[axis, k], n11 / s2, n12 / s2, n22 / s2)
-                else:
-                    off2, hc2 = half_chord(od[axis, k], n22 / s2, n12 / s2, n11 / s2)
-                one_est[k] = one[axis, k] + oside[axis, k] * hc2
-                onew[axis, k] = hc2
-            c_end = _robust_mean(one_est[:no[axis]], onew[axis, :no[axis]], 2.0 * outlier_px)
-            est = _cut_axis(c_len, c_end)
-            if axis == 0:
-                xn = est
-            else:
-                yn = est
-        if not (math.isfinite(xn) and math.isfinite(yn)):
+        n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
+                         n_lines, span, wall_px, pts)
+        if n < 6:
             return NAN, NAN, False
+        xn, yn, rho, used = _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep)
+        if not (math.isfinite(xn) and math.isfinite(yn)) or used < 6:
+            return NAN, NAN, False
+        if not (0.8 <= rho <= 1.25):
+            return NAN, NAN, False  # not a tracer-sized outline
         if abs(xn - x0) > r or abs(yn - y0) > r:
             return NAN, NAN, False  # refinement disagrees with the lattice: not the tracer
         x0 = xn
@@ -336,7 +352,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
 
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
-                     threshold_in, m, n_chords, step, outlier_px, wall_px):
+                     threshold_in, m, n_lines, span, reject_px, wall_px):
     bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
@@ -382,7 +398,7 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     n_ok = 0
     for c in range(nc):
         x, y, ok = _refine(frame, cand[c, 0], cand[c, 1], cx, cy, m11, m12, m22, n11, n12, n22,
-                           r, threshold, m, n_chords, step, outlier_px, wall_px)
+                           r, threshold, m, n_lines, span, reject_px, wall_px)
         if not ok:
             continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
@@ -416,8 +432,8 @@ def _add_candidate(cand, nc, x, y, score, diam):
 
 
 def improved_status(frame, calibration, threshold: float | None = None, edge_halfwidth: int = 2,
-                    n_chords: int = 7, chord_step_px: float = 3.0, margin_px: float = 1.0,
-                    outlier_px: float = 0.3, wall_px: float = 0.0):
+                    n_lines: int = 15, span: float = 0.75, margin_px: float = 1.0,
+                    reject_px: float = 0.15, wall_px: float = 0.0):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
     rows, cols = lattice_lines(calibration.cx, calibration.cy, calibration.px_per_mm)
@@ -426,15 +442,15 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
     r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
     return _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                             -1.0 if threshold is None else float(threshold),
-                            int(edge_halfwidth), int(n_chords), float(chord_step_px),
-                            float(outlier_px), float(wall_px))
+                            int(edge_halfwidth), int(n_lines), float(span),
+                            float(reject_px), float(wall_px))
 
 
 def detect_improved(frame: np.ndarray, calibration, threshold: float | None = None,
-                    edge_halfwidth: int = 2, n_chords: int = 7, chord_step_px: float = 3.0,
-                    margin_px: float = 1.0, outlier_px: float = 0.3,
+                    edge_halfwidth: int = 2, n_lines: int = 15, span: float = 0.75,
+                    margin_px: float = 1.0, reject_px: float = 0.15,
                     wall_px: float = 0.0) -> tuple[float, float]:
-    """Sub-pixel scan-line detector (see the module docstring).
+    """Sub-pixel outline-fit detector (see the module docstring).
 
     Parameters
     ----------
@@ -443,15 +459,16 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     threshold : float or None
         T in grey levels; None = half the floor's median level.
     edge_halfwidth : int
-        m, half the edge window in px; 2 covers blur up to about 2 px.
-    n_chords : int
-        Chords per axis in the refinement (odd).
-    chord_step_px : float
-        Spacing of refinement chords.
+        m, half the widest edge window in px; 2 covers blur up to about 2 px.
+    n_lines : int
+        At most this many rows and as many columns per refinement.
+    span : float
+        The lines lie within +-span radii of the centre.
     margin_px : float
         Interior limit: the dish rim minus this.
-    outlier_px : float
-        Chord midpoints farther than this from their median are outliers.
+    reject_px : float
+        Edge points farther than max(this, 3 sigma) from the fitted outline
+        are left out.
     wall_px : float
         A chord end whose edge window comes this close to the interior limit
         is not used (the wall's shadow on the floor).
@@ -460,6 +477,6 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     -------
     (x, y) px, or (NaN, NaN) when there is no tracer or two candidates.
     """
-    x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_chords,
-                              chord_step_px, margin_px, outlier_px, wall_px)
+    x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_lines, span,
+                              margin_px, reject_px, wall_px)
     return x, y
