@@ -92,36 +92,73 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
                 s += v
                 cnt += 1
     dark = s / cnt
-    left_ok = a - m - 2 >= lo + wall_px
-    right_ok = b + m + 2 <= hi - wall_px
-    left = NAN
-    right = NAN
-    if left_ok:
-        left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold)
-    if right_ok:
-        right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold)
+    lim_lo = int(math.ceil(lo + wall_px))
+    lim_hi = int(math.floor(hi - wall_px))
+    left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi, a, b)
+    right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi, a, b)
     return left, right, left_ok, right_ok
 
 
-@njit(cache=True, inline="always")
-def _edge(frame, axis, fixed, a, sgn, m_max, dark, threshold):
+@njit(cache=True)
+def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
     the side ``sgn`` (-1: below a, +1: above a); (position, ok).
 
-    The window is 2m px about the crossing: m = 1 when the edge is sharp (the
-    pixel two out is already floor), else m_max (a blurred edge). The narrow
-    window keeps a shadow's or a neighbour's gradient in the floor out of it.
+    The window is the 2m px about the crossing, m the smallest (up to m_max)
+    after which the floor is level: the pixel beyond the window differs from
+    the two after it by < 6 % of the contrast. A window no wider than the
+    blur keeps a shadow's or a neighbour's gradient out of it. The levels are
+    local: the floor (bg) from the two pixels just beyond the window, the
+    tracer (dark) from the two just inside it when they are dark (its shading
+    varies over the disc), else the run's mean. Not ok when the window and
+    its floor pixels do not fit in lim_lo..lim_hi (the wall, the frame).
     """
-    m = m_max
-    if m_max > 1:
-        bg_far = 0.5 * (px(frame, axis, fixed, a + sgn * (m_max + 1))
-                        + px(frame, axis, fixed, a + sgn * (m_max + 2)))
-        if bg_far - dark > 10.0:
-            cov2 = (bg_far - px(frame, axis, fixed, a + 2 * sgn)) / (bg_far - dark)
-            if cov2 < 0.08:
-                m = 1
-    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, a + sgn * (m + 2)))
+    m = 1
+    while True:
+        o1 = a + sgn * (m + 1)
+        o3 = a + sgn * (m + 3)
+        if o1 < lim_lo or o1 > lim_hi:
+            return NAN, False
+        if o3 < lim_lo or o3 > lim_hi:
+            if _STRICT:
+                return NAN, False
+            break
+        far = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 2)) + px(frame, axis, fixed, o3))
+        if far - dark_run > 10.0 and abs(far - px(frame, axis, fixed, o1)) < _FLAT * (far - dark_run):
+            break
+        if m >= m_max:
+            if _STRICT:
+                return NAN, False  # the floor beside this end is not level: no point
+            break
+        m += 1
+    # the wall's edge is blurred as much as this one: its floor pixels keep m px from it
+    o2 = a + sgn * (m + 2)
+    if o2 < lim_lo + _WALL_BLUR * (m - 1) or o2 > lim_hi - _WALL_BLUR * (m - 1):
+        return NAN, False
+    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, o2))
+    # the tracer's level just inside the window
+    i1 = a - sgn * m
+    i2 = a - sgn * (m + 1)
+    dark = dark_run
+    if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
+        v1 = px(frame, axis, fixed, i1)
+        v2 = px(frame, axis, fixed, i2)
+        if v1 < threshold and v2 < threshold:
+            dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0 or bg < threshold:
+        return NAN, False
+    if m > 1 and _HALF_LEVEL:
+        # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
+        # blind to the blur's tails that a finite window cuts)
+        half = 0.5 * (bg + dark)
+        i = a - sgn * m
+        prev = px(frame, axis, fixed, i)
+        for k in range(2 * m + 1):
+            i += sgn
+            v = px(frame, axis, fixed, i)
+            if v >= half and prev < half:
+                return (i - sgn) + sgn * (half - prev) / (v - prev), True
+            prev = v
         return NAN, False
     inv = 1.0 / (bg - dark)
     cov = 0.0
@@ -178,6 +215,10 @@ def _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, gap_max, 
 
 
 _MAX_POINTS = 64
+_HALF_LEVEL = True
+_WALL_BLUR = 1
+_STRICT = False
+_FLAT = 0.06
 
 
 @njit(cache=True)
