@@ -1,20 +1,25 @@
-"""The improved detector: the paper's lattice, then sub-pixel chords.
+"""The improved detector: the paper's lattice, then a fit of the tracer's outline.
 
-Few pixels read (the paper's lattice, about 4,000 px, then 2 x n_chords
-short chords, about 500 px), all of them used:
+Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 15
+short lines through the tracer, about 600 px), all of them used:
 
 1. The lattice gives the floor level (median of its pixels), the threshold
    T = floor / 2 (unless given), and the dark runs; bright gaps up to 0.4
    diameters are bridged (a specular highlight splits a chord in two), runs
    shorter than 0.2 diameters are dust. A horizontal and a vertical run that
    cross within a radius make a candidate.
-2. Each candidate is refined: ``n_chords`` rows and columns through it;
-   each chord's ends are found to sub-pixel accuracy from the tracer's area
-   in a window around the threshold crossing (``_chord``); the midpoints of
-   chords with two clean ends give the centre. Near the dish wall (and its
-   shadow) and at the image edge a chord end is not clean; then the clean
-   ends and the known outline (a circle, or the calibration's ellipse) give
-   it. Repeated once about the new centre.
+2. Each candidate is refined: rows and columns within 0.75 r of it give
+   sub-pixel edge points (``_chord``, ``_edge``): the window about each end
+   grows until the floor beyond it is level; a sharp end is located from the
+   tracer's area in the window, a blurred one at the half-level between the
+   tracer's and the floor's levels measured just inside and just outside
+   (unbiased for a symmetric blur; local levels follow the sphere's shading
+   and a shadow's plateau). Ends whose window or floor pixels reach the
+   dish wall or the image edge give no point. The outline (a circle, or the
+   calibration's ellipse; its size free, so a uniform radial bias of the
+   edges does not move it) is fitted to the points with rejection of
+   outliers (a touching sphere, dust): ``_fit_outline``. Twice, about the
+   new centre. Against the wall the arc that is left fixes the centre.
 3. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
@@ -120,20 +125,16 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
         if o1 < lim_lo or o1 > lim_hi:
             return NAN, False
         if o3 < lim_lo or o3 > lim_hi:
-            if _STRICT:
-                return NAN, False
             break
         far = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 2)) + px(frame, axis, fixed, o3))
-        if far - dark_run > 10.0 and abs(far - px(frame, axis, fixed, o1)) < _FLAT * (far - dark_run):
+        if far - dark_run > 10.0 and abs(far - px(frame, axis, fixed, o1)) < 0.06 * (far - dark_run):
             break
         if m >= m_max:
-            if _STRICT:
-                return NAN, False  # the floor beside this end is not level: no point
             break
         m += 1
     # the wall's edge is blurred as much as this one: its floor pixels keep m px from it
     o2 = a + sgn * (m + 2)
-    if o2 < lim_lo + _WALL_BLUR * (m - 1) or o2 > lim_hi - _WALL_BLUR * (m - 1):
+    if o2 < lim_lo + (m - 1) or o2 > lim_hi - (m - 1):
         return NAN, False
     bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, o2))
     # the tracer's level just inside the window
@@ -147,7 +148,7 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0 or bg < threshold:
         return NAN, False
-    if m > 1 and _HALF_LEVEL:
+    if m > 1:
         # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
         # blind to the blur's tails that a finite window cuts)
         half = 0.5 * (bg + dark)
@@ -215,10 +216,6 @@ def _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, gap_max, 
 
 
 _MAX_POINTS = 64
-_HALF_LEVEL = True
-_WALL_BLUR = 1
-_STRICT = False
-_FLAT = 0.06
 
 
 @njit(cache=True)
