@@ -85,7 +85,8 @@ def errors(clip, detector):
 
 @pytest.mark.parametrize("detector,rms_max,max_max", [
     # measured on these clips (rms, max px; noise and MJPEG, 3 setups):
-    ("improved", 0.15, 0.4),
+    # improved 0.03-0.04 / 0.10 (before the outline fit: 0.07 / 0.23)
+    ("improved", 0.08, 0.2),
     ("paper", 1.2, 3.0),
     ("opencv", 0.45, 1.0),
 ])
@@ -103,7 +104,7 @@ def test_detectors_on_the_independent_corpus(clips, detector, rms_max, max_max):
 
 def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
     # Measured: centre within 0.1 px, scale within 0.2 %, the tilted dish's
-    # axis ratio within 1e-3; the bootstrap sigma is of the size of the error.
+    # axis ratio within 1e-3.
     for clip in clips:
         if clip.effect != "noise":
             continue
@@ -114,3 +115,36 @@ def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
         assert cal.axis_ratio == pytest.approx(true.axis_ratio, abs=3e-3), clip.setup
         assert 0 < cal.sigma_cx_px < 0.3 and 0 < cal.sigma_px_per_mm < 0.01
         assert cal.frame_shape == clip.frames.shape[1:]
+        # the reported 1 sigma covers the error (measured: within 3.7 sigma of the
+        # exact ellipse on every setup and effect; the bootstrap sigma alone: 2-4)
+        assert abs(cal.cx - true.cx) < 4 * cal.sigma_cx_px + 0.01, clip.setup
+        assert abs(cal.cy - true.cy) < 4 * cal.sigma_cy_px + 0.01, clip.setup
+
+
+def test_ring_calibration_of_a_defocused_dish():
+    # A defocus makes the edge of the wall's shadow on the floor as steep as
+    # the blurred rim: the rim must still be the descent that ends on the
+    # wall's level (before: 2.3-3.0 px off with sigma 0.03-0.05 px; now
+    # 0.01-0.14 px, within 1.1 sigma).
+    for name in ("offcentre", "small"):
+        cam = C.SETUPS[name].with_(**C.EFFECTS["defocus"])
+        scenes = C.make_scenes(6, cam, seed=3)
+        frames = C.render(scenes, cam, seed=3, dust_specks=30)[0]
+        true = C.true_calibration(cam)
+        cal = vision.calibrate(list(frames))
+        err = math.hypot(cal.cx - true.cx, cal.cy - true.cy)
+        assert err < 0.3, name
+        assert err < 3 * math.hypot(cal.sigma_cx_px, cal.sigma_cy_px), name
+        assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=5e-3), name
+
+
+def test_held_out_setup_is_a_dish_in_view():
+    # The held-out setup (reported apart, never tuned on) keeps its dish's
+    # wall inside the frame, with another sphere size in px than the others.
+    cam = C.SETUPS["heldout"]
+    cx, cy, a, b, ang = C.dish_ellipse(cam)
+    outer = a * (cam.dish_radius_mm + cam.wall_thickness_mm) / cam.dish_radius_mm
+    assert outer < cx < cam.width - 1 - outer and outer < cy < cam.height - 1 - outer
+    assert "heldout" not in C.DEFAULT_SETUPS
+    sizes = [C.SETUPS[s].sphere_radius_mm * C.SETUPS[s].px_per_mm for s in C.DEFAULT_SETUPS]
+    assert all(abs(cam.sphere_radius_mm * cam.px_per_mm - r) > 0.5 for r in sizes)

@@ -6,9 +6,11 @@ then refines its rim to sub-pixel accuracy along radial profiles (the steepest
 descent from floor to wall) and fits an ellipse to the rim points with
 scikit-image's ``EllipseModel`` inside ``ransac`` (a tracer or a dark speck at
 the wall only removes a few rays; a tilted camera sees the dish as an
-ellipse). The centre's and scale's uncertainty is the spread of bootstrap
-refits. px/mm follows from the known dish radius R = 50 mm. Any of centre,
-radius or scale can be given by the user instead; ``Calibration.save`` /
+ellipse). The centre's and scale's uncertainty combines a jackknife over
+angular sectors of the rim with the change between two edge definitions
+(steepest descent, half-level), so that it covers the rim's systematic
+error as well as its scatter (``_fit_ellipse``). px/mm follows from the
+known dish radius R = 50 mm. Any of centre, radius or scale can be given by the user instead; ``Calibration.save`` /
 ``Calibration.load`` keep one for reuse.
 
 Public API
@@ -196,6 +198,19 @@ def _grey(frame) -> np.ndarray:
     return a
 
 
+def _crossing(p, j, reach, level):
+    """Sub-sample index where the falling profile p crosses ``level`` within
+    ``reach`` of index j; NaN when it does not."""
+    i = j + 1
+    while i > 0 and p[i] < level:
+        i -= 1
+    while i + 1 < len(p) and p[i + 1] >= level:
+        i += 1
+    if i + 1 >= len(p) or abs(i - j) > reach:
+        return float("nan")
+    return i + (p[i] - level) / max(p[i] - p[i + 1], 1e-9)
+
+
 def _rim_points(img: np.ndarray, n_rays: int = 180):
     """Sub-pixel points on the dish's inner rim, and a first centre and radius.
 
@@ -246,37 +261,74 @@ def _rim_points(img: np.ndarray, n_rays: int = 180):
     floor = np.median(prof[:, : len(rad) // 4], axis=1)
     wall = np.min(prof[:, len(rad) // 2:], axis=1)
     grad = -np.diff(prof, axis=1)  # positive where light -> dark outwards
-    ex, ey = [], []
+    ex, ey, hx, hy = [], [], [], []
     for k in range(n_rays):
         if floor[k] - wall[k] < 10:
             continue
-        # the first strong descent outwards: the rim (not a dark sphere inside)
+        # the first strong descent outwards that ends on the wall's level: the rim (not a
+        # dark sphere inside, nor the edge of the wall's shadow on the floor, which a
+        # defocus can make as steep as the blurred rim)
         g = grad[k]
+        mid_level = 0.5 * (floor[k] + wall[k])
         strong = np.nonzero(g > 0.5 * g.max())[0]
-        if len(strong) == 0:
-            continue
-        j = strong[0]
-        while j + 1 < len(g) and g[j + 1] >= g[j]:
-            j += 1
-        if j == 0 or j + 1 >= len(g):
+        j = -1
+        for s0 in strong:
+            if s0 > j >= 0 and g[s0 - 1] > 0.5 * g.max():
+                continue  # still the same peak
+            jj = s0
+            while jj + 1 < len(g) and g[jj + 1] >= g[jj]:
+                jj += 1
+            # width of the peak at half its height: the edge's blur
+            lo_, hi_ = jj, jj
+            while lo_ > 0 and g[lo_ - 1] > 0.5 * g[jj]:
+                lo_ -= 1
+            while hi_ + 1 < len(g) and g[hi_ + 1] > 0.5 * g[jj]:
+                hi_ += 1
+            reach = max(int(round(1.5 * (hi_ - lo_ + 1))), int(round(2.0 / step)))
+            if jj + reach < len(g) and prof[k, jj + reach] < mid_level:
+                j = jj
+                break
+            j = jj
+        if j <= 0 or j + 1 >= len(g) or prof[k, min(j + reach, len(g) - 1)] >= mid_level:
             continue
         g0, g1, g2 = g[j - 1], g[j], g[j + 1]
         den = g0 - 2 * g1 + g2
         off = 0.5 * (g0 - g2) / den if den < 0 else 0.0
         rr = rad[0] + (j + 0.5 + off) * step
+        # the other edge definition: where the profile crosses half-way between the
+        # floor just inside the rim and the wall just outside it (beyond the blur)
+        if j - reach < 0 or j + 1 + reach >= len(g):
+            continue
+        # the other edge definition: half-way between the floor just inside the rim and
+        # the wall just outside it (beyond the blur); a ramp of the floor near the wall
+        # (its shadow, occlusion) moves the two definitions differently
+        rh = [_crossing(prof[k], j, reach, 0.5 * (prof[k, j - reach] + prof[k, j + 1 + reach]))]
+        if not all(math.isfinite(x) for x in rh):
+            continue
+        rh = [rad[0] + x * step for x in rh]
         ex.append(cx0 + rr * math.cos(phi[k]))
         ey.append(cy0 + rr * math.sin(phi[k]))
-    ex, ey = np.array(ex), np.array(ey)
+        hx.append([cx0 + x * math.cos(phi[k]) for x in rh])
+        hy.append([cy0 + x * math.sin(phi[k]) for x in rh])
+    ex, ey, hx, hy = np.array(ex), np.array(ey), np.array(hx), np.array(hy)
     if len(ex) < 20:
         raise ValueError("no dish found: the dark ring's rim could not be traced")
-    return ex, ey
+    return ex, ey, hx, hy
 
 
-def _fit_ellipse(ex, ey, seed: int = 0, n_boot: int = 30):
+def _fit_ellipse(ex, ey, hx=None, hy=None, seed: int = 0, n_sectors: int = 12):
     """Ellipse through the rim points: skimage ``EllipseModel`` inside ``ransac``
     (a tracer or a speck at the wall only removes a few rays), then refit on
-    the inliers; the uncertainty is the spread of refits on bootstrap
-    resamples of the inliers.
+    the inliers.
+
+    The uncertainty is meant to hold for the error, not only the points'
+    scatter: the rim's error is systematic along it (the wall's shadow, its
+    shading and the floor's occlusion ramp move whole arcs), so
+    sigma^2 = jackknife variance over ``n_sectors`` angular sectors (each refit
+    leaves one sector out: an arc-wise error moves the refits as much as it
+    moves the fit) + the square of the change when the rim is defined by the
+    half-level crossing (``hx, hy``) instead of the steepest descent (how far
+    the profile's shape alone moves the ellipse).
 
     Returns (cx, cy, a, q, theta, sigma_cx, sigma_cy, sigma_a) with a the
     semi-major axis, q = b / a and theta the major axis' angle.
@@ -303,10 +355,20 @@ def _fit_ellipse(ex, ey, seed: int = 0, n_boot: int = 30):
     best = fit(good)
     if best is None:
         raise ValueError("no dish found: the rim points do not lie on an ellipse")
-    rng = np.random.default_rng(seed)
-    boots = [fit(good[rng.integers(0, len(good), len(good))]) for _ in range(n_boot)]
-    boots = np.array([b for b in boots if b is not None])
-    sx, sy, sa = (np.std(boots[:, i], ddof=1) for i in range(3))
+    ang = np.arctan2(good[:, 1] - best[1], good[:, 0] - best[0])
+    sector = np.floor((ang + math.pi) / (2 * math.pi) * n_sectors).astype(int) % n_sectors
+    jack = [fit(good[sector != k]) for k in range(n_sectors) if (sector == k).any()]
+    jack = np.array([j[:3] for j in jack if j is not None])
+    nj = len(jack)
+    var = (nj - 1) / nj * ((jack - jack.mean(axis=0)) ** 2).sum(axis=0)
+    if hx is not None:
+        spread = np.zeros(3)
+        for d in range(hx.shape[1]):
+            other = fit(np.column_stack([hx[:, d], hy[:, d]])[inliers])
+            if other is not None:
+                spread = np.maximum(spread, (np.array(other[:3]) - np.array(best[:3])) ** 2)
+        var = var + spread
+    sx, sy, sa = np.sqrt(var)
     return best + (float(sx), float(sy), float(sa))
 
 
@@ -348,8 +410,8 @@ def calibrate(frames, dish_radius_mm: float = 50.0, center_px=None, px_per_mm=No
         if not stack:
             raise ValueError("calibrate got no frames")
         img = np.median(np.stack(stack), axis=0).astype(np.float32)
-    ex, ey = _rim_points(img)
-    cx, cy, r, q, theta, scx, scy, sr = _fit_ellipse(ex, ey)
+    ex, ey, hx, hy = _rim_points(img)
+    cx, cy, r, q, theta, scx, scy, sr = _fit_ellipse(ex, ey, hx, hy)
     if q > 1 - 2e-3:
         q, theta = 1.0, 0.0  # a circle within the fit's resolution
     source = "ring"

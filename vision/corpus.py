@@ -62,8 +62,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["LabCamera", "SETUPS", "DEFAULT_SETUPS", "HELDOUT_SETUPS", "CASES", "EFFECTS", "Scenes", "CorpusClip", "make_scenes",
-           "render", "corpus", "encode", "homography", "imaged_circle_centre",
+__all__ = ["LabCamera", "SETUPS", "DEFAULT_SETUPS", "HELDOUT_SETUPS", "CASES", "EFFECTS", "Scenes",
+           "CorpusClip", "make_scenes", "render", "corpus", "encode", "homography", "imaged_circle_centre",
            "available_codecs", "dish_ellipse", "true_calibration"]
 
 
@@ -469,9 +469,9 @@ SETUPS = {
     "harsh": LabCamera(ambient=0.45, shadow_depth=0.3, light_elevation_deg=50.0),
     # held out: never looked at while the detectors and the calibration were tuned (its
     # numbers are reported apart). Another light (high, from the right), smaller spheres
-    # (4 mm at 2.4 px/mm: 9.6 px radius), another tilt, a thinner wall, softer optics
+    # (4 mm at 2.7 px/mm: 10.8 px radius), another tilt, a thinner wall, softer optics
     # (a slight defocus in every effect), deeper sphere shadows with a sharper penumbra.
-    "heldout": LabCamera(width=300, height=296, px_per_mm=2.4, center_px=(148.3, 146.2),
+    "heldout": LabCamera(width=332, height=324, px_per_mm=2.7, center_px=(166.4, 162.1),
                          tilt_deg=(-3.0, 5.0), distance_mm=800.0, sphere_radius_mm=4.0,
                          wall_thickness_mm=5.0, light_azimuth_deg=15.0,
                          light_elevation_deg=70.0, ambient=0.55, shadow_depth=0.18,
