@@ -148,3 +148,17 @@ def test_held_out_setup_is_a_dish_in_view():
     assert "heldout" not in C.DEFAULT_SETUPS
     sizes = [C.SETUPS[s].sphere_radius_mm * C.SETUPS[s].px_per_mm for s in C.DEFAULT_SETUPS]
     assert all(abs(cam.sphere_radius_mm * cam.px_per_mm - r) > 0.5 for r in sizes)
+
+
+def test_improved_finds_spheres_smaller_than_the_lattice_spacing():
+    # 3 mm spheres at 1.6 px/mm (9.6 px across) fit between the paper's lines
+    # (15 px apart at this scale): the covering lattice is finer than a sphere
+    # and reaches the wall, so every tracer is found (measured: 0 of 14 missed,
+    # worst 0.12 px; before: 3 missed, worst 0.31 px).
+    cam = C.SETUPS["small"].with_(sphere_radius_mm=3.0, **C.EFFECTS["noise"])
+    scenes = C.make_scenes(14, cam, cases=("free", "wall"), seed=5)
+    frames, truth, _ = C.render(scenes, cam, seed=5)
+    cal = C.true_calibration(cam)
+    est = np.array([vision.detect_improved(f, cal) for f in frames])
+    d = np.hypot(*(est - truth).T)
+    assert np.isfinite(d).all() and d.max() < 0.3

@@ -39,8 +39,24 @@ def lattice_offsets_px(n_lines: int = 10, spacing_px: float = LATTICE_SPACING_PX
     return (np.arange(n_lines) - (n_lines - 1) / 2) * spacing_px
 
 
+def covering_lattice(cal):
+    """(rows, cols) of a lattice that no sphere slips through, over the whole dish.
+
+    The paper's spacing (scaled by px/mm), but at most 0.95 sphere diameters
+    (spheres smaller in px than the paper's): every sphere then crosses a row
+    and a column with a chord of at least 0.31 diameters. As many lines as
+    reach within 0.7 r of a sphere against the wall (the paper's 10 at its
+    geometry: the paper's lattice is unchanged there).
+    """
+    r = cal.sphere_radius_px * math.sqrt(cal.axis_ratio)
+    s = max(int(round(LATTICE_SPACING_PX * cal.px_per_mm / PX_PER_MM)), 1)
+    s = max(min(s, int(1.9 * r)), 1)
+    n = max(int(math.ceil(2.0 * (cal.dish_radius_px - 1.7 * r) / s)) + 1, 10)
+    return lattice_lines(cal.cx, cal.cy, cal.px_per_mm, n, s)
+
+
 @functools.lru_cache(maxsize=64)
-def lattice_lines(cx, cy, px_per_mm, n_lines=10):
+def lattice_lines(cx, cy, px_per_mm, n_lines=10, spacing_px=None):
     """Integer rows (bottom first) and columns (left first) of the lattice.
 
     The spacing is an integer number of px (20 at 2.14 px/mm) and the lines
@@ -48,7 +64,8 @@ def lattice_lines(cx, cy, px_per_mm, n_lines=10):
     21 px apart by rounding: the 21.4 px tracer always crosses a row and a
     column with a chord of at least 2 sqrt(r^2 - (s/2)^2) = 7.6 px.
     """
-    s = max(int(round(LATTICE_SPACING_PX * px_per_mm / PX_PER_MM)), 1)
+    s = (max(int(round(LATTICE_SPACING_PX * px_per_mm / PX_PER_MM)), 1) if spacing_px is None
+         else int(spacing_px))
     first_col = int(math.floor(cx - 0.5 * (n_lines - 1) * s + 0.5))
     first_row = int(math.floor(cy - 0.5 * (n_lines - 1) * s + 0.5))
     cols = first_col + s * np.arange(n_lines, dtype=np.int64)

@@ -3,7 +3,8 @@
 Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 15
 short lines through the tracer, about 600 px), all of them used:
 
-1. The lattice gives the floor level (median of its pixels), the threshold
+1. The lattice (the paper's, but finer than 0.8 sphere diameters and
+   over the whole dish: ``covering_lattice``) gives the floor level (median of its pixels), the threshold
    T = floor / 2 (unless given), and the dark runs; bright gaps up to 0.4
    diameters are bridged (a specular highlight splits a chord in two), runs
    shorter than 0.2 diameters are dust. A horizontal and a vertical run that
@@ -33,7 +34,7 @@ import numpy as np
 from numba import njit
 
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
-                     interior, lattice_lines, median_u8, px, tracer_form)
+                     interior, covering_lattice, median_u8, px, tracer_form)
 
 __all__ = ["detect_improved", "improved_status"]
 
@@ -474,7 +475,7 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
                     reject_px: float = 0.15, wall_px: float = 0.0):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
-    rows, cols = lattice_lines(calibration.cx, calibration.cy, calibration.px_per_mm)
+    rows, cols = covering_lattice(calibration)
     cx, cy, m11, m12, m22 = interior(calibration, margin_px)
     n11, n12, n22 = tracer_form(calibration)
     r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
