@@ -11,7 +11,7 @@ short lines through the tracer, about 600 px), all of them used:
    cross within a radius make a candidate.
 2. Each candidate is refined: rows and columns within 0.75 r of it give
    sub-pixel edge points (``_chord``, ``_edge``): the window about each end
-   grows until the floor beyond it is level; a sharp end is located from the
+   is as wide as its measured blur (``_blur_window``); a sharp end is located from the
    tracer's area in the window, a blurred one at the half-level between the
    tracer's and the floor's levels measured just inside and just outside
    (unbiased for a symmetric blur; local levels follow the sphere's shading
@@ -106,33 +106,82 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
 
 
 @njit(cache=True)
+def _crossing(frame, axis, fixed, a, sgn, reach, level):
+    """Where the profile from a - sgn reach outwards first rises through
+    ``level`` (linear between pixel centres); NaN if it does not within 2 reach."""
+    i = a - sgn * reach
+    prev = px(frame, axis, fixed, i)
+    for k in range(2 * reach + 1):
+        i += sgn
+        v = px(frame, axis, fixed, i)
+        if v >= level and prev < level:
+            return (i - sgn) + sgn * (level - prev) / (v - prev)
+        prev = v
+    return NAN
+
+
+@njit(cache=True)
+def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
+                 run_a, run_b):
+    """Half-width m of the edge window from the edge's own blur; 0 = no room.
+
+    Levels from just beyond the widest window give the 25 % and 75 %
+    crossings; their distance w is 1.349 sqrt(sigma^2 + 1/12) for a Gaussian
+    blur of sigma px and square pixels, and the blur's tail is below 2.3 %
+    at 2 sigma: m = ceil(2 sigma + 1/2) px from the crossing (1 on a sharp
+    edge).
+    """
+    mm = m_max
+    while mm >= 1:
+        o = a + sgn * (mm + 2)
+        if lim_lo <= o <= lim_hi:
+            break
+        mm -= 1
+    if mm < 1:
+        return 0
+    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (mm + 1)) + px(frame, axis, fixed, a + sgn * (mm + 2)))
+    dark = dark_run
+    i1 = a - sgn * mm
+    i2 = a - sgn * (mm + 1)
+    if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
+        v1 = px(frame, axis, fixed, i1)
+        v2 = px(frame, axis, fixed, i2)
+        if v1 < threshold and v2 < threshold:
+            dark = 0.5 * (v1 + v2)
+    if bg - dark < 10.0:
+        return 0
+    x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark))
+    x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark))
+    if not (math.isfinite(x25) and math.isfinite(x75)):
+        return mm
+    w = abs(x75 - x25)
+    if w <= 1.0:
+        return 1  # a sharp edge: interpolated between pixel centres, w lies in [0.5, 1]
+    sig2 = (w / 1.349) ** 2 - 1.0 / 12.0
+    sig = math.sqrt(sig2) if sig2 > 0 else 0.0
+    return max(1, min(int(math.ceil(2.0 * sig + 0.5)), mm))
+
+
+@njit(cache=True)
 def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
     the side ``sgn`` (-1: below a, +1: above a); (position, ok).
 
-    The window is the 2m px about the crossing, m the smallest (up to m_max)
-    after which the floor is level: the pixel beyond the window differs from
-    the two after it by < 6 % of the contrast. A window no wider than the
-    blur keeps a shadow's or a neighbour's gradient out of it. The levels are
+    The window is the 2m px about the crossing, m from the edge's own blur
+    (``_blur_window``, at most m_max): a window no wider than the blur keeps a
+    shadow's or a neighbour's gradient out of it, one as wide keeps the
+    blur's tail out of the levels. A sharp edge (m = 1) is located from the
+    tracer's area in the window (exact for square pixels); a blurred one at
+    the half-level crossing (unbiased for a symmetric blur). The levels are
     local: the floor (bg) from the two pixels just beyond the window, the
     tracer (dark) from the two just inside it when they are dark (its shading
     varies over the disc), else the run's mean. Not ok when the window and
     its floor pixels do not fit in lim_lo..lim_hi (the wall, the frame).
     """
-    m = 1
-    while True:
-        o1 = a + sgn * (m + 1)
-        o3 = a + sgn * (m + 3)
-        if o1 < lim_lo or o1 > lim_hi:
-            return NAN, False
-        if o3 < lim_lo or o3 > lim_hi:
-            break
-        far = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 2)) + px(frame, axis, fixed, o3))
-        if far - dark_run > 10.0 and abs(far - px(frame, axis, fixed, o1)) < 0.06 * (far - dark_run):
-            break
-        if m >= m_max:
-            break
-        m += 1
+    m = _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
+                     run_a, run_b)
+    if m < 1:
+        return NAN, False
     # the wall's edge is blurred as much as this one: its floor pixels keep m px from it
     o2 = a + sgn * (m + 2)
     if o2 < lim_lo + (m - 1) or o2 > lim_hi - (m - 1):
@@ -251,8 +300,11 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
                 off, hc = half_chord(d, n22, n12, n11)
             if hc <= 0.0:
                 continue
+            # the line crosses the outline at cos(angle) = hc / r from square: a blur
+            # spreads over 1 / cos as many px along it
+            m_line = int(m * min(r / hc, 2.0) + 0.5)
             left, right, lok, rok = _chord(frame, axis, fixed, lo, hi, c_along + off, r,
-                                           threshold, m, wall_px)
+                                           threshold, m_line, wall_px)
             if lok and rok and right - left < 0.3 * hc:
                 continue  # a sliver, not the disc
             for e in range(2):
@@ -498,7 +550,8 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     threshold : float or None
         T in grey levels; None = half the floor's median level.
     edge_halfwidth : int
-        m, half the widest edge window in px; 2 covers blur up to about 2 px.
+        m, half the widest edge window in px on a line square to the outline
+        (wider on oblique lines, by 1 / cos); 2 covers a blur of sigma 0.75 px.
     n_lines : int
         At most this many rows and as many columns per refinement.
     span : float
