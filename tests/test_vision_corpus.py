@@ -115,10 +115,12 @@ def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
         assert cal.axis_ratio == pytest.approx(true.axis_ratio, abs=3e-3), clip.setup
         assert 0 < cal.sigma_cx_px < 0.3 and 0 < cal.sigma_px_per_mm < 0.01
         assert cal.frame_shape == clip.frames.shape[1:]
-        # the reported 1 sigma covers the error (measured: within 3.7 sigma of the
-        # exact ellipse on every setup and effect; the bootstrap sigma alone: 2-4)
+        # the reported 1 sigma is of the size of the error (measured, 4 effects x 3
+        # setups: centre within 0.0-3.2 sigma, scale within 0.3-1.7 sigma; the
+        # bootstrap sigma of before: centre 1-4 sigma, scale 3-7 sigma)
         assert abs(cal.cx - true.cx) < 4 * cal.sigma_cx_px + 0.01, clip.setup
         assert abs(cal.cy - true.cy) < 4 * cal.sigma_cy_px + 0.01, clip.setup
+        assert abs(cal.px_per_mm - true.px_per_mm) < 2.5 * cal.sigma_px_per_mm, clip.setup
 
 
 def test_ring_calibration_of_a_defocused_dish():

@@ -328,7 +328,11 @@ def _fit_ellipse(ex, ey, hx=None, hy=None, seed: int = 0, n_sectors: int = 12):
     leaves one sector out: an arc-wise error moves the refits as much as it
     moves the fit) + the square of the change when the rim is defined by the
     half-level crossing (``hx, hy``) instead of the steepest descent (how far
-    the profile's shape alone moves the ellipse).
+    the profile's shape alone moves the ellipse; for the size, the change of
+    the mean radius sqrt(a b)). A shift of the rim that is the same all round,
+    or that varies as cos(azimuth), looks like a change of size or centre and
+    no fit's internal spread sees it: the definitions' spread is the part of
+    it this estimate covers.
 
     Returns (cx, cy, a, q, theta, sigma_cx, sigma_cy, sigma_a) with a the
     semi-major axis, q = b / a and theta the major axis' angle.
@@ -366,7 +370,12 @@ def _fit_ellipse(ex, ey, hx=None, hy=None, seed: int = 0, n_sectors: int = 12):
         for d in range(hx.shape[1]):
             other = fit(np.column_stack([hx[:, d], hy[:, d]])[inliers])
             if other is not None:
-                spread = np.maximum(spread, (np.array(other[:3]) - np.array(best[:3])) ** 2)
+                # the size as the mean radius sqrt(a b): a rim moved inwards all round
+                # changes it, while the major axis of a near-circle is the larger of
+                # two noisy axes
+                d_size = math.sqrt(other[2] ** 2 * other[3]) - math.sqrt(best[2] ** 2 * best[3])
+                delta = np.array([other[0] - best[0], other[1] - best[1], d_size])
+                spread = np.maximum(spread, delta ** 2)
         var = var + spread
     sx, sy, sa = np.sqrt(var)
     return best + (float(sx), float(sy), float(sa))
