@@ -1,6 +1,6 @@
 """The improved detector: the paper's lattice, then a fit of the tracer's outline.
 
-Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 15
+Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 29
 short lines through the tracer, about 600 px), all of them used:
 
 1. The lattice (the paper's, but finer than 0.8 sphere diameters and
@@ -265,7 +265,7 @@ def _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, gap_max, 
     return n
 
 
-_MAX_POINTS = 64
+_MAX_POINTS = 128  # 2 axes x 29 lines x 2 ends
 
 
 @njit(cache=True)
@@ -523,7 +523,7 @@ def _add_candidate(cand, nc, x, y, score, diam):
 
 
 def improved_status(frame, calibration, threshold: float | None = None, edge_halfwidth: int = 2,
-                    n_lines: int = 15, span: float = 0.75, margin_px: float = 1.0,
+                    n_lines: int = 29, span: float = 0.75, margin_px: float = 1.0,
                     reject_px: float = 0.15, wall_px: float = 0.0):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
@@ -538,7 +538,7 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
 
 
 def detect_improved(frame: np.ndarray, calibration, threshold: float | None = None,
-                    edge_halfwidth: int = 2, n_lines: int = 15, span: float = 0.75,
+                    edge_halfwidth: int = 2, n_lines: int = 29, span: float = 0.75,
                     margin_px: float = 1.0, reject_px: float = 0.15,
                     wall_px: float = 0.0) -> tuple[float, float]:
     """Sub-pixel outline-fit detector (see the module docstring).
