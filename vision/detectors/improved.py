@@ -1,9 +1,9 @@
 """The improved detector: the paper's lattice, then a fit of the tracer's outline.
 
 Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 29
-short lines through the tracer, about 600 px), all of them used:
+short lines through the tracer, about 1,000 px), all of them used:
 
-1. The lattice (the paper's, but finer than 0.8 sphere diameters and
+1. The lattice (the paper's, but finer than 0.95 sphere diameters and
    over the whole dish: ``covering_lattice``) gives the floor level (median of its pixels), the threshold
    T = floor / 2 (unless given), and the dark runs; bright gaps up to 0.4
    diameters are bridged (a specular highlight splits a chord in two), runs
