@@ -4,8 +4,9 @@ Few pixels read (the paper's lattice, about 4,000 px, then up to 2 x 29
 short lines through the tracer, about 1,000 px), all of them used:
 
 1. The lattice (the paper's, but finer than 0.95 sphere diameters and
-   over the whole dish: ``covering_lattice``) gives the floor level (median of its pixels), the threshold
-   T = floor / 2 (unless given), and the dark runs; bright gaps up to 0.4
+   over the whole dish: ``covering_lattice``) gives the floor level (median
+   of its pixels), the threshold T = floor / 2 (unless given), and the dark
+   runs; bright gaps up to 0.4
    diameters are bridged (a specular highlight splits a chord in two), runs
    shorter than 0.2 diameters are dust. A horizontal and a vertical run that
    cross within a radius make a candidate.
