@@ -10,8 +10,9 @@ ellipse). The centre's and scale's uncertainty combines a jackknife over
 angular sectors of the rim with the change between two edge definitions
 (steepest descent, half-level), so that it covers the rim's systematic
 error as well as its scatter (``_fit_ellipse``). px/mm follows from the
-known dish radius R = 50 mm. Any of centre, radius or scale can be given by the user instead; ``Calibration.save`` /
-``Calibration.load`` keep one for reuse.
+known dish radius R = 50 mm. Any of centre, radius or scale can be given
+by the user instead; ``Calibration.save`` / ``Calibration.load`` keep one
+for reuse.
 
 Public API
 ----------

@@ -63,8 +63,8 @@ from collections.abc import Iterator
 import numpy as np
 
 __all__ = ["LabCamera", "SETUPS", "DEFAULT_SETUPS", "HELDOUT_SETUPS", "CASES", "EFFECTS", "Scenes",
-           "CorpusClip", "make_scenes", "render", "corpus", "encode", "homography", "imaged_circle_centre",
-           "available_codecs", "dish_ellipse", "true_calibration"]
+           "CorpusClip", "make_scenes", "render", "corpus", "encode", "homography",
+           "imaged_circle_centre", "available_codecs", "dish_ellipse", "true_calibration"]
 
 
 @dataclasses.dataclass(frozen=True)

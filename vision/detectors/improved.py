@@ -140,7 +140,8 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
         mm -= 1
     if mm < 1:
         return 0
-    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (mm + 1)) + px(frame, axis, fixed, a + sgn * (mm + 2)))
+    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (mm + 1))
+                + px(frame, axis, fixed, a + sgn * (mm + 2)))
     dark = dark_run
     i1 = a - sgn * mm
     i2 = a - sgn * (mm + 1)
