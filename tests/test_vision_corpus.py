@@ -164,3 +164,31 @@ def test_improved_finds_spheres_smaller_than_the_lattice_spacing():
     est = np.array([vision.detect_improved(f, cal) for f in frames])
     d = np.hypot(*(est - truth).T)
     assert np.isfinite(d).all() and d.max() < 0.3
+
+
+def test_improved_under_deep_shadows():
+    # The "harsh" setup (low light: deep sphere and wall shadows, dark sphere
+    # rims) is a stress case the default corpus does not hold. Measured on
+    # these 14 frames: 0.064 px RMS, worst 0.21 px (main's detector: 0.13 /
+    # 0.23).
+    cam = C.SETUPS["harsh"]
+    scenes = C.make_scenes(14, cam, cases=("free", "wall", "touching", "edge"), seed=11)
+    frames, truth, _ = C.render(scenes, cam, seed=11)
+    cal = C.true_calibration(cam)
+    d = np.hypot(*(np.array([vision.detect_improved(f, cal) for f in frames]) - truth).T)
+    assert np.sqrt(np.mean(d ** 2)) < 0.1 and d.max() < 0.35
+
+
+def test_frame_noise_estimate_from_the_lattice():
+    # The detector's noise level (the floor-level test's tolerance) against
+    # numpy's Gaussian of known sigma: within 10 %.
+    from vision.detectors.common import covering_lattice, interior
+    from vision.detectors.improved import _noise_u8
+
+    cal = C.true_calibration(C.SETUPS["offcentre"])
+    rows, cols = covering_lattice(cal)
+    cx, cy, m11, m12, m22 = interior(cal, 1.0)
+    rng = np.random.default_rng(1)
+    for sigma in (1.0, 3.0, 6.0):
+        frame = np.clip(np.rint(150 + rng.normal(0, sigma, (240, 320))), 0, 255).astype(np.uint8)
+        assert _noise_u8(frame, cx, cy, m11, m12, m22, rows, cols) == pytest.approx(sigma, rel=0.1)
