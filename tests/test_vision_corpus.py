@@ -140,16 +140,17 @@ def test_ring_calibration_of_a_defocused_dish():
         assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=5e-3), name
 
 
-def test_held_out_setup_is_a_dish_in_view():
-    # The held-out setup (reported apart, never tuned on) keeps its dish's
-    # wall inside the frame, with another sphere size in px than the others.
-    cam = C.SETUPS["heldout"]
-    cx, cy, a, b, ang = C.dish_ellipse(cam)
-    outer = a * (cam.dish_radius_mm + cam.wall_thickness_mm) / cam.dish_radius_mm
-    assert outer < cx < cam.width - 1 - outer and outer < cy < cam.height - 1 - outer
-    assert "heldout" not in C.DEFAULT_SETUPS
+def test_held_out_setups_are_dishes_in_view():
+    # The held-out setups (reported apart) keep their dish's wall inside the
+    # frame, with another sphere size in px than the default setups'.
     sizes = [C.SETUPS[s].sphere_radius_mm * C.SETUPS[s].px_per_mm for s in C.DEFAULT_SETUPS]
-    assert all(abs(cam.sphere_radius_mm * cam.px_per_mm - r) > 0.5 for r in sizes)
+    for name in C.HELDOUT_SETUPS:
+        cam = C.SETUPS[name]
+        cx, cy, a, b, ang = C.dish_ellipse(cam)
+        outer = a * (cam.dish_radius_mm + cam.wall_thickness_mm) / cam.dish_radius_mm
+        assert outer < cx < cam.width - 1 - outer and outer < cy < cam.height - 1 - outer
+        assert name not in C.DEFAULT_SETUPS
+        assert all(abs(cam.sphere_radius_mm * cam.px_per_mm - r) > 0.5 for r in sizes)
 
 
 def test_improved_finds_spheres_smaller_than_the_lattice_spacing():
@@ -169,7 +170,7 @@ def test_improved_finds_spheres_smaller_than_the_lattice_spacing():
 def test_improved_under_deep_shadows():
     # The "harsh" setup (low light: deep sphere and wall shadows, dark sphere
     # rims) is a stress case the default corpus does not hold. Measured on
-    # these 14 frames: 0.064 px RMS, worst 0.21 px (main's detector: 0.13 /
+    # these 14 frames: 0.070 px RMS, worst 0.19 px (main's detector: 0.13 /
     # 0.23).
     cam = C.SETUPS["harsh"]
     scenes = C.make_scenes(14, cam, cases=("free", "wall", "touching", "edge"), seed=11)
@@ -177,18 +178,3 @@ def test_improved_under_deep_shadows():
     cal = C.true_calibration(cam)
     d = np.hypot(*(np.array([vision.detect_improved(f, cal) for f in frames]) - truth).T)
     assert np.sqrt(np.mean(d ** 2)) < 0.1 and d.max() < 0.35
-
-
-def test_frame_noise_estimate_from_the_lattice():
-    # The detector's noise level (the floor-level test's tolerance) against
-    # numpy's Gaussian of known sigma: within 10 %.
-    from vision.detectors.common import covering_lattice, interior
-    from vision.detectors.improved import _noise_u8
-
-    cal = C.true_calibration(C.SETUPS["offcentre"])
-    rows, cols = covering_lattice(cal)
-    cx, cy, m11, m12, m22 = interior(cal, 1.0)
-    rng = np.random.default_rng(1)
-    for sigma in (1.0, 3.0, 6.0):
-        frame = np.clip(np.rint(150 + rng.normal(0, sigma, (240, 320))), 0, 255).astype(np.uint8)
-        assert _noise_u8(frame, cx, cy, m11, m12, m22, rows, cols) == pytest.approx(sigma, rel=0.1)

@@ -476,9 +476,17 @@ SETUPS = {
                          wall_thickness_mm=5.0, light_azimuth_deg=15.0,
                          light_elevation_deg=70.0, ambient=0.55, shadow_depth=0.18,
                          penumbra_mm=1.0, vignetting=0.3, defocus_sigma_px=0.6),
+    # a second held-out setup, made after "heldout" had been looked at (and had steered one
+    # choice): low light from the lower left (long shadows), 6 mm spheres at 1.7 px/mm,
+    # another tilt, a thick wall, a soft penumbra, a slight defocus.
+    "heldout2": LabCamera(width=360, height=300, px_per_mm=1.7, center_px=(190.4, 148.8),
+                          tilt_deg=(2.0, 7.0), distance_mm=650.0, sphere_radius_mm=6.0,
+                          wall_thickness_mm=9.0, light_azimuth_deg=-150.0,
+                          light_elevation_deg=45.0, ambient=0.6, shadow_depth=0.15,
+                          penumbra_mm=2.0, vignetting=0.2, defocus_sigma_px=0.4),
 }
 DEFAULT_SETUPS = ("offcentre", "large-tilted", "small")
-HELDOUT_SETUPS = ("heldout",)
+HELDOUT_SETUPS = ("heldout", "heldout2")
 
 EFFECTS = {
     "clean": {},

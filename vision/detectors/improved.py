@@ -17,9 +17,7 @@ short lines through the tracer, about 1,000 px), all of them used:
    tracer's and the floor's levels measured just inside and just outside
    (unbiased for a symmetric blur; local levels follow the sphere's shading
    and a shadow's plateau). Ends whose window or floor pixels reach the
-   dish wall or the image edge give no point, nor ends where the floor
-   beyond is not level within the frame's noise (measured on the lattice:
-   ``_noise_u8``) and 5 % of the contrast: a shadow's edge there. The outline (a circle, or the
+   dish wall or the image edge give no point. The outline (a circle, or the
    calibration's ellipse; its size free, so a uniform radial bias of the
    edges does not move it) is fitted to the points with rejection of
    outliers (a touching sphere, dust): ``_fit_outline``. Twice, about the
@@ -46,7 +44,7 @@ _MAX_CANDIDATES = 8
 
 
 @njit(cache=True)
-def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, noise, m, wall_px):
+def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
     """Sub-pixel chord of the dark disc on one line.
 
     The line is row ``fixed`` (axis 0, along x) or column ``fixed`` (axis 1,
@@ -103,10 +101,8 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, noise, m, wall_px)
     dark = s / cnt
     lim_lo = int(math.ceil(lo + wall_px))
     lim_hi = int(math.floor(hi - wall_px))
-    left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold, noise, lim_lo, lim_hi,
-                          a, b)
-    right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold, noise, lim_lo, lim_hi,
-                            a, b)
+    left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi, a, b)
+    right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi, a, b)
     return left, right, left_ok, right_ok
 
 
@@ -169,23 +165,7 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
 
 
 @njit(cache=True)
-def _level_beyond(frame, axis, fixed, a, sgn, m, bg, dark, noise, lim_lo, lim_hi):
-    """Whether the floor is level beyond the floor pixels too (not a shadow's
-    edge, not the wall's ramp): the next three px agree with them within
-    _FLOOR_LEVEL_TOL of the contrast plus 3 sigma of the noise (sigma of a
-    difference of means of 3 and 2 px: 0.913 sigma)."""
-    o5 = a + sgn * (m + 5)
-    if o5 < lim_lo or o5 > lim_hi:
-        return False
-    far = (float(px(frame, axis, fixed, a + sgn * (m + 3)))
-           + float(px(frame, axis, fixed, a + sgn * (m + 4)))
-           + float(px(frame, axis, fixed, o5))) / 3.0
-    return abs(far - bg) <= _FLOOR_LEVEL_TOL * (bg - dark) + 3.0 * 0.913 * noise
-
-
-@njit(cache=True)
-def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, noise, lim_lo, lim_hi, run_a,
-          run_b):
+def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
     the side ``sgn`` (-1: below a, +1: above a); (position, ok).
 
@@ -209,9 +189,6 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, noise, lim_lo,
     if o2 < lim_lo + (m - 1) or o2 > lim_hi - (m - 1):
         return NAN, False
     bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, o2))
-    if not _level_beyond(frame, axis, fixed, a, sgn, m, bg, dark_run, noise,
-                                         lim_lo, lim_hi):
-        return NAN, False
     # the tracer's level just inside the window
     i1 = a - sgn * m
     i2 = a - sgn * (m + 1)
@@ -291,13 +268,10 @@ def _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, gap_max, 
 
 
 _MAX_POINTS = 128  # 2 axes x 29 lines x 2 ends
-# an edge point needs the floor beyond its floor pixels level to this fraction of the
-# contrast (plus 3 sigma of the noise): a shadow's edge or the wall's ramp there moves it
-_FLOOR_LEVEL_TOL = 0.05
 
 
 @njit(cache=True)
-def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, noise, m,
+def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
                  n_lines, span, wall_px, pts):
     """Sub-pixel points of the tracer's outline on rows and columns about (x0, y0).
 
@@ -332,7 +306,7 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
             # spreads over 1 / cos as many px along it
             m_line = int(m * min(r / hc, 2.0) + 0.5)
             left, right, lok, rok = _chord(frame, axis, fixed, lo, hi, c_along + off, r,
-                                           threshold, noise, m_line, wall_px)
+                                           threshold, m_line, wall_px)
             if lok and rok and right - left < 0.3 * hc:
                 continue  # a sliver, not the disc
             for e in range(2):
@@ -441,7 +415,7 @@ def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
 
 
 @njit(cache=True)
-def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, noise, m,
+def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
             n_lines, span, reject_px, wall_px):
     """Sub-pixel centre from the outline's edge points about (x0, y0); (x, y, ok).
 
@@ -453,8 +427,8 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, n
     pts = np.empty((_MAX_POINTS, 2))
     keep = np.empty(_MAX_POINTS, np.bool_)
     for it in range(2):
-        n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold,
-                         noise, m, n_lines, span, wall_px, pts)
+        n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
+                         n_lines, span, wall_px, pts)
         if n < 6:
             return NAN, NAN, False
         xn, yn, rho, used = _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep)
@@ -470,38 +444,9 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, n
 
 
 @njit(cache=True)
-def _noise_u8(frame, cx, cy, m11, m12, m22, rows, cols):
-    """The frame's noise (grey levels, 1 sigma per pixel) from the lattice: the
-    median absolute difference of neighbouring pixels inside the dish (edges
-    are few among them), 1.4826 / sqrt(2) x that."""
-    h, w = frame.shape
-    hist = np.zeros(256, np.int64)
-    total = 0
-    for axis in range(2):
-        lines = rows if axis == 0 else cols
-        for k in range(lines.shape[0]):
-            fixed = lines[k]
-            lo, hi, on_frame = axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22)
-            for i in range(lo, hi):
-                d = abs(np.int64(px(frame, axis, fixed, i + 1))
-                        - np.int64(px(frame, axis, fixed, i)))
-                hist[d] += 1
-                total += 1
-    if total == 0:
-        return 0.0
-    acc = 0
-    for v in range(256):
-        acc += hist[v]
-        if 2 * acc >= total:
-            return 1.4826 / math.sqrt(2.0) * max(v, 0.5)
-    return 255.0
-
-
-@njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                      threshold_in, m, n_lines, span, reject_px, wall_px):
     bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
-    noise = _noise_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
     threshold = 0.5 * bg if threshold_in < 0 else threshold_in
@@ -546,7 +491,7 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     n_ok = 0
     for c in range(nc):
         x, y, ok = _refine(frame, cand[c, 0], cand[c, 1], cx, cy, m11, m12, m22, n11, n12, n22,
-                           r, threshold, noise, m, n_lines, span, reject_px, wall_px)
+                           r, threshold, m, n_lines, span, reject_px, wall_px)
         if not ok:
             continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
