@@ -140,6 +140,19 @@ def test_ring_calibration_of_a_defocused_dish():
         assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=5e-3), name
 
 
+def test_ring_calibration_under_a_low_light():
+    # A light 40 degrees above the horizon casts an 18 px shadow band along the
+    # wall: the light region is short by that much there, and the rim must
+    # still be found beyond the band's edge (measured: 0.04 px; with profiles
+    # of +-10 % of the radius, 8.8 px off).
+    cam = C.SETUPS["offcentre"].with_(light_elevation_deg=40.0, **C.EFFECTS["noise"])
+    frames = C.render(C.make_scenes(6, cam, seed=3), cam, seed=3)[0]
+    true = C.true_calibration(cam)
+    cal = vision.calibrate(list(frames))
+    assert math.hypot(cal.cx - true.cx, cal.cy - true.cy) < 0.2
+    assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=2e-3)
+
+
 def test_held_out_setups_are_dishes_in_view():
     # The held-out setups (reported apart) keep their dish's wall inside the
     # frame, with another sphere size in px than the default setups'.

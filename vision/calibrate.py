@@ -248,7 +248,9 @@ def _rim_points(img: np.ndarray, n_rays: int = 180):
     cx0, cy0 = m["m10"] / m["m00"], m["m01"] / m["m00"]
     r0 = math.sqrt(m["m00"] / math.pi)
 
-    half = max(8.0, 0.1 * r0)
+    # +-20 % of the radius: a low light's shadow band along the wall (cut out of the
+    # light region, so the region's size r0 is short by its width there) stays inside
+    half = max(8.0, 0.2 * r0)
     step = 0.25
     phi = np.linspace(0, 2 * np.pi, n_rays, endpoint=False)
     rad = np.arange(max(r0 - half, 1), r0 + half, step)
