@@ -116,8 +116,8 @@ def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
         assert 0 < cal.sigma_cx_px < 0.3 and 0 < cal.sigma_px_per_mm < 0.01
         assert cal.frame_shape == clip.frames.shape[1:]
         # the reported 1 sigma is of the size of the error (measured, 4 effects x 3
-        # setups: centre within 0.0-3.2 sigma, scale within 0.3-1.7 sigma; the
-        # bootstrap sigma of before: centre 1-4 sigma, scale 3-7 sigma)
+        # setups: centre within 0.1-3.1 sigma, scale within 0.3-1.1 sigma; the
+        # bootstrap sigma of before: centre 0.8-6.8 sigma, scale 1.9-7.2 sigma)
         assert abs(cal.cx - true.cx) < 4 * cal.sigma_cx_px + 0.01, clip.setup
         assert abs(cal.cy - true.cy) < 4 * cal.sigma_cy_px + 0.01, clip.setup
         assert abs(cal.px_per_mm - true.px_per_mm) < 2.5 * cal.sigma_px_per_mm, clip.setup
@@ -126,8 +126,8 @@ def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
 def test_ring_calibration_of_a_defocused_dish():
     # A defocus makes the edge of the wall's shadow on the floor as steep as
     # the blurred rim: the rim must still be the descent that ends on the
-    # wall's level (before: 2.3-3.0 px off with sigma 0.03-0.05 px; now
-    # 0.01-0.14 px, within 1.1 sigma).
+    # wall's level (before, on 8 frames: 3.8-4.3 px off with sigma 0.03-0.05 px; now
+    # 0.03 px, within 0.4 sigma).
     for name in ("offcentre", "small"):
         cam = C.SETUPS[name].with_(**C.EFFECTS["defocus"])
         scenes = C.make_scenes(6, cam, seed=3)
