@@ -62,9 +62,9 @@ from collections.abc import Iterator
 
 import numpy as np
 
-__all__ = ["LabCamera", "SETUPS", "DEFAULT_SETUPS", "CASES", "EFFECTS", "Scenes", "CorpusClip", "make_scenes",
-           "render", "corpus", "encode", "homography", "imaged_circle_centre",
-           "available_codecs", "dish_ellipse", "true_calibration"]
+__all__ = ["LabCamera", "SETUPS", "DEFAULT_SETUPS", "HELDOUT_SETUPS", "CASES", "EFFECTS", "Scenes",
+           "CorpusClip", "make_scenes", "render", "corpus", "encode", "homography",
+           "imaged_circle_centre", "available_codecs", "dish_ellipse", "true_calibration"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -467,8 +467,26 @@ SETUPS = {
     # a harsh, low light: dark sphere rims, deep shadows (a stress case, not the paper's
     # diffuse light in which the white spheres are "practically invisible")
     "harsh": LabCamera(ambient=0.45, shadow_depth=0.3, light_elevation_deg=50.0),
+    # held out: never looked at while the detectors and the calibration were tuned (its
+    # numbers are reported apart). Another light (high, from the right), smaller spheres
+    # (4 mm at 2.7 px/mm: 10.8 px radius), another tilt, a thinner wall, softer optics
+    # (a slight defocus in every effect), deeper sphere shadows with a sharper penumbra.
+    "heldout": LabCamera(width=332, height=324, px_per_mm=2.7, center_px=(166.4, 162.1),
+                         tilt_deg=(-3.0, 5.0), distance_mm=800.0, sphere_radius_mm=4.0,
+                         wall_thickness_mm=5.0, light_azimuth_deg=15.0,
+                         light_elevation_deg=70.0, ambient=0.55, shadow_depth=0.18,
+                         penumbra_mm=1.0, vignetting=0.3, defocus_sigma_px=0.6),
+    # a second held-out setup, made after "heldout" had been looked at (and had steered one
+    # choice): low light from the lower left (long shadows), 6 mm spheres at 1.7 px/mm,
+    # another tilt, a thick wall, a soft penumbra, a slight defocus.
+    "heldout2": LabCamera(width=360, height=300, px_per_mm=1.7, center_px=(190.4, 148.8),
+                          tilt_deg=(2.0, 7.0), distance_mm=650.0, sphere_radius_mm=6.0,
+                          wall_thickness_mm=9.0, light_azimuth_deg=-150.0,
+                          light_elevation_deg=45.0, ambient=0.6, shadow_depth=0.15,
+                          penumbra_mm=2.0, vignetting=0.2, defocus_sigma_px=0.4),
 }
 DEFAULT_SETUPS = ("offcentre", "large-tilted", "small")
+HELDOUT_SETUPS = ("heldout", "heldout2")
 
 EFFECTS = {
     "clean": {},
