@@ -123,6 +123,41 @@ def _initial_radial_acceleration(sc, a, rho):
     return 2.0 * c2
 
 
+@pytest.mark.parametrize("a", [0.04, 0.5])
+def test_bowl_normal_and_gap_are_those_at_the_foot_of_the_perpendicular(a):
+    """The bottom's normal and gap (``sim.laws.bowl_surface``) against the exact foot.
+
+    The foot ρ_f of the perpendicular from a centre (ρ, z) to z = a ρ² + q
+    solves ρ − ρ_f + 2 a ρ_f (z − a ρ_f² − q) = 0 (the centre lies on the
+    normal there): solved by brentq, then n ∝ (−2 a ρ_f ρ̂, 1) and the gap
+    is the distance to the foot. Centres from 1.5 r_p above to 0.1 r_p into
+    the bottom, out to the largest ρ the steepest bowl allows (s = 0.05).
+    """
+    from scipy.optimize import brentq
+
+    from sim.laws import bowl_surface
+
+    q = 2.0e-5
+    worst_n = worst_gap = 0.0
+    for rho in (0.0, 0.01, 0.03, 0.05):
+        for lift in (1.5 * R_P, R_P, 0.9 * R_P, -0.1 * R_P):
+            z = a * rho * rho + q + lift
+            foot = brentq(lambda f: rho - f + 2 * a * f * (z - a * f * f - q), 0.0, 2 * rho + 1.0)
+            normal = np.array([-2 * a * foot, 0.0, 1.0]) / np.hypot(2 * a * foot, 1.0)
+            gap = np.sign(z - a * foot**2 - q) * np.hypot(rho - foot, z - a * foot**2 - q)
+            # the sphere on a ray at 40° so that both n_x and n_y are exercised
+            c, s = np.cos(0.7), np.sin(0.7)
+            nx, ny, nz, got = bowl_surface(rho * c, rho * s, z, q, a)
+            worst_n = max(worst_n, np.abs([nx - normal[0] * c, ny - normal[0] * s,
+                                            nz - normal[2]]).max())
+            worst_gap = max(worst_gap, abs(got - gap))
+    # measured: 7.3e-7 (normal: one fixed-point step for ρ_f, its error O(2 a t s²)) and
+    # 4.6e-13 m (gap) at a = 0.5, 2.9e-11 and 2e-18 m at a = 0.04; the normal at the
+    # centre's ρ instead is off by 2 a r_p s = 2.5e-4 at ρ = 50 mm, the series 1 − s²/2
+    # for 1/√(1 + s²) puts 1.2e-8 m into the gap
+    assert worst_n < 3e-6 and worst_gap < 1e-11
+
+
 @pytest.mark.parametrize("integrator", INTEGRATORS)
 @pytest.mark.parametrize("rolling", [True, False], ids=["rolling", "frictionless"])
 def test_bowl_pulls_a_sphere_at_rest_inward_down_its_slope(integrator, rolling):
@@ -143,10 +178,11 @@ def test_bowl_pulls_a_sphere_at_rest_inward_down_its_slope(integrator, rolling):
     factor = 5.0 / 7.0 if rolling else 1.0
     expected = -factor * G * slope / (1.0 + slope * slope)
     acc = _initial_radial_acceleration(sc, a, rho)
-    # measured: 0.99985 (rolling) and 0.99960 (frictionless) of the closed form;
-    # the kernel takes the normal at the centre's ρ, not at the foot ρ_f (see
-    # the xfail below), which costs 2 a r_p = 4e-4 of the slope here
-    assert acc == pytest.approx(expected, rel=1e-3)
+    # measured: 1.0000011 (frictionless) and 1.000245 (rolling: the impulse
+    # friction's start-up slip) of the closed form, both integrators; the
+    # normal taken at the centre's ρ instead of the foot ρ_f costs 2 a r_p =
+    # 4e-4 of the slope here (measured 0.99960 frictionless)
+    assert acc == pytest.approx(expected, rel=5e-4 if rolling else 1e-4)
 
 
 @pytest.mark.parametrize("integrator", ["verlet"])
@@ -161,17 +197,20 @@ def test_bowl_pulls_rolling_sphere_inward_with_implicit_friction(integrator):
     assert _initial_radial_acceleration(sc, a, rho) == pytest.approx(expected, rel=1.5e-2)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "sim.forces takes the bowl's normal at the sphere centre's ρ instead of at the foot of the "
-    "perpendicular ρ_f ≈ ρ (1 + 2 a r_p): the slope is low by 2 a r_p (4e-4 at the paper's "
-    "a = 0.04 1/m, 0.5 % at the steepest allowed a = 0.5 1/m); measured 0.9949 of the closed form (a frictionless sphere at ρ = 30 mm)"))
 def test_steep_bowl_restoring_force_uses_the_normal_at_the_contact():
+    """At the steepest bowl the scene allows the normal must be the one at the contact.
+
+    The contact lies at the foot ρ_f ≈ ρ (1 + 2 a r_p) of the perpendicular;
+    the normal at the centre's ρ is low by 2 a r_p = 0.5 % of the slope at
+    a = 0.5 1/m (measured 0.99488 of the closed form). Measured with the
+    normal at the foot: 0.99985 (a frictionless sphere at ρ = 30 mm).
+    """
     a, rho = 0.5, 0.03
     sc = scene(1, "verlet", **{"effects.bottom": "parabolic", "geometry.bowl_coefficient": a,
                                "effects.rolling": False, "contact.mu_s": 0.0})
     _, slope = _bowl_start(a, rho)
     expected = -G * slope / (1.0 + slope * slope)
-    assert _initial_radial_acceleration(sc, a, rho) == pytest.approx(expected, rel=1e-3)
+    assert _initial_radial_acceleration(sc, a, rho) == pytest.approx(expected, rel=5e-4)
 
 
 # -- pair impacts: angular momentum and the spin of both spheres ----------------

@@ -22,6 +22,7 @@ Usage (from the repository root)::
     PYTHONPATH=$PWD python tools/mutation.py                      # all mutants, all sim tests
     PYTHONPATH=$PWD python tools/mutation.py --tests main         # only the tests main had
     PYTHONPATH=$PWD python tools/mutation.py --only planted --jobs 2 --out runs/mutation.json
+    PYTHONPATH=$PWD python tools/mutation.py --check                # every mutant still spelled?
 """
 
 from __future__ import annotations
@@ -251,8 +252,8 @@ MUTANTS = (
 #: boundaries, forces and impulses, is one function now), only one of the two old
 #: mutants has a spelling here; the other is n/a there.
 ALT = {
-    "bowl normal flipped": [(L, "return (-2.0 * bowl * x * inv, -2.0 * bowl * y * inv, inv,",
-                             "return (2.0 * bowl * x * inv, 2.0 * bowl * y * inv, inv,")],
+    "bowl normal flipped": [(L, "return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,",
+                             "return (2.0 * b * x * inv, 2.0 * b * y * inv, inv,")],
     "Hertz exponent 5/2": [(C, "* (youngs * overlap -", "* (youngs * overlap * overlap / 2.54e-5 -")],
     "normal force never clipped": [(C, "if f < 0.0:", "if False:")],
     "boundary torque sign": [(F, "qx = -r * (ny * tz - nz * ty)", "qx = r * (ny * tz - nz * ty)"),
@@ -266,10 +267,10 @@ ALT = {
     "drive turns clockwise": [(F, "m * prm.drive_acc * math.sin(phase)", "-m * prm.drive_acc * math.sin(phase)")],
     "drive x amplitude halved": [(F, "m * prm.drive_acc * math.cos(phase)",
                                   "0.5 * m * prm.drive_acc * math.cos(phase)")],
-    "bowl height sign in the gap": [(L, "(z - bowl * (x * x + y * y) - height) * inv",
-                                     "(z + bowl * (x * x + y * y) - height) * inv")],
-    "bowl normal: wrong second-order term": [(L, "inv = 1.0 - 2.0 * bowl * bowl * (x * x + y * y)",
-                                              "inv = 1.0 - 4.0 * bowl * bowl * (x * x + y * y)")],
+    "bowl height sign in the gap": [(L, "lift = z - bowl * rho2 - height",
+                                     "lift = z + bowl * rho2 - height")],
+    "bowl normal: wrong second-order term": [(L, "inv = 1.0 / math.sqrt(1.0 + 4.0 * b * b * rho2)",
+                                              "inv = 1.0 / math.sqrt(1.0 + 8.0 * b * b * rho2)")],
     "wall half a radius further out": [(F, "overlap = r - (prm.dish_radius - rho)",
                                         "overlap = 0.5 * r - (prm.dish_radius - rho)")],
     "wall normal flipped": [(F, "nx = -x * inv_rho", "nx = x * inv_rho"),
@@ -358,6 +359,26 @@ def _apply(copy: Path, mutant: Mutant) -> str | None:
             target.write_text(target.read_text().replace(old, new))
         return None
     return "not found: " + "; ".join(missing)
+
+
+def spelling_found(root: Path, mutant: Mutant) -> str | None:
+    """Which spelling of a mutant applies to the tree at ``root``: "edits", "alt" or None (n/a)."""
+    for label, edits in (("edits", mutant.edits), ("alt", mutant.alt)):
+        if edits and all((root / path).exists() and old in (root / path).read_text()
+                         for path, old, _ in edits):
+            return label
+    return None
+
+
+def check(mutants: list[Mutant], root: Path = ROOT) -> int:
+    """Print the spelling each mutant would apply to ``root``; 1 if any would be n/a."""
+    missing = 0
+    for mu in mutants:
+        found = spelling_found(root, mu)
+        missing += found is None
+        print(f"{found or 'n/a':6s} {mu.name}")
+    print(f"{len(mutants) - missing} of {len(mutants)} mutants have a spelling in {root}")
+    return 1 if missing else 0
 
 
 def _restore(copy: Path, mutant: Mutant) -> None:
@@ -458,6 +479,9 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per mutant")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--check", action="store_true",
+                        help="say which spelling of each mutant applies to this tree (exit 1 if any "
+                             "is n/a) and exit, running nothing")
     parser.add_argument("--skip-baseline", action="store_true",
                         help="do not check that the unmutated copy passes first")
     args = parser.parse_args(argv)
@@ -466,6 +490,8 @@ def main(argv=None) -> int:
         for mu in mutants:
             print(f"{mu.group:12s} {mu.name}")
         return 0
+    if args.check:
+        return check(mutants)
     if args.tests == "all":
         tests = NEW_TESTS + MAIN_TESTS
     elif args.tests == "main":
