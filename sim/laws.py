@@ -16,7 +16,6 @@ that does not spin).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from typing import Callable
 
@@ -58,22 +57,26 @@ def bowl_surface(x, y, z, height, bowl):
     the foot along the normal, ρ = ρ_f (1 − 2 a t), so ρ_f ≈ ρ (1 + 2 a r_p)
     for a sphere touching the bottom. The normal at ρ instead of ρ_f would
     tilt it by 2 a r_p of the slope (0.5 % at a = 0.5 1/m). One fixed-point
-    step from the vertical gap t₀ = z − a ρ² − q gives ρ_f/ρ = 1/(1 − 2a t₀),
-    whose relative error is O(s² · 2 a r_p) (s ≤ 2aR ≤ :data:`sim.scene.MAX_BOWL_SLOPE`);
-    the gap is the distance from the centre to the tangent plane at that foot,
-    (t₀ + a ρ² (ρ_f/ρ − 1)²) / √(1 + s_f²), with s_f = 2 a ρ_f the slope
-    there (the series 1 − s²/2 for the root would err by 3 s⁴/8, 2.3e-6 of
-    the gap at s = 0.05, 5e-4 of a resting overlap). A far-off step is capped (2 a t₀ ≤ 1/2): such a sphere
-    is far from touching, and the distance to any tangent plane of the convex
-    bottom is never less than the true one, so no contact is invented.
-    Returns (n_x, n_y, n_z, gap) (1, m).
+    step from the vertical gap t₀ = z − a ρ² − q gives ρ_f/ρ = 1/(1 − u),
+    u = 2 a t₀, taken as 1 + u + u² (u ≤ 2 a r_p ≤ 5e-3 in contact: the
+    omitted u³ is 1e-7); its relative error is O(u s²), s ≤ 2aR ≤
+    :data:`sim.scene.MAX_BOWL_SLOPE`. The gap is the distance from the centre to
+    the tangent plane at that foot, (t₀ + a ρ² (ρ_f/ρ − 1)²) / √(1 + s_f²)
+    with s_f = 2 a ρ_f the slope there, and 1/√(1 + s²) = 1 − s²/2 + 3s⁴/8
+    to 5s⁶/16 (5e-9 at s = 0.05; the series to s² alone would err by 3s⁴/8,
+    5e-4 of a resting overlap). No division and no root: this runs for every
+    sphere every step. For a sphere far above the bottom the foot is off, but
+    the distance to any tangent plane of the convex bottom is never less
+    than the true one, so no contact is invented. Returns (n_x, n_y, n_z,
+    gap) (1, m).
     """
     rho2 = x * x + y * y
     lift = z - bowl * rho2 - height
-    out = 1.0 / (1.0 - min(2.0 * bowl * lift, 0.5))
-    b = bowl * out
-    inv = 1.0 / math.sqrt(1.0 + 4.0 * b * b * rho2)
-    shift = out - 1.0
+    u = 2.0 * bowl * lift
+    shift = u + u * u
+    b = bowl * (1.0 + shift)
+    s2 = 4.0 * b * b * rho2
+    inv = 1.0 - s2 * (0.5 - 0.375 * s2)
     return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,
             (lift + bowl * rho2 * shift * shift) * inv)
 
