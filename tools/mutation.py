@@ -248,9 +248,11 @@ MUTANTS = (
       (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
 )
 #: The same bugs spelled for the rewritten kernel (branch kernel, "kernel: final": sim.laws,
-#: NamedTuple parameters, one contact path, contacts recorded per kind). Where the rewrite merged two code paths into one (the slip of pairs and
-#: boundaries, forces and impulses, is one function now), only one of the two old
-#: mutants has a spelling here; the other is n/a there.
+#: NamedTuple parameters, one contact path, contacts recorded per kind). Where the rewrite merged
+#: two code paths into one (the slip of pairs and boundaries, forces and impulses, is one
+#: function now), the boundary's bug is spelled where the boundary's spin enters that function.
+#: ``--check`` says whether every mutant still has a spelling in the tree (run it after an edit
+#: of the kernel).
 ALT = {
     "bowl normal flipped": [(L, "return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,",
                              "return (2.0 * b * x * inv, 2.0 * b * y * inv, inv,")],
@@ -283,7 +285,7 @@ ALT = {
                                  "q = prm.roughness * (1.0 + rng_uniform(rng))")],
     "pair and wall impulse coefficients swapped": [
         (I, "            c = prm.impulse_pair\n", "            c = prm.impulse_wall\n"),
-        (I, "        c = prm.impulse_wall\n        for wall", "        c = prm.impulse_pair\n        for wall")],
+        (I, "        c = prm.impulse_wall\n        # The bottom", "        c = prm.impulse_pair\n        # The bottom")],
     "impulse Coulomb cap doubled": [(I, "prm.shear_cap * fn)", "2.0 * prm.shear_cap * fn)")],
     "impulse slip: spin term sign": [
         (L, "ux - un * nx + radius * (ny * wz - nz * wy)", "ux - un * nx - radius * (ny * wz - nz * wy)"),
@@ -306,7 +308,18 @@ ALT = {
                                         (I, "rolling_cap=c.mu_r / r * dt,", "rolling_cap=c.mu_r / (2.0 * r) * dt,")],
     "tilt tips gravity the other way": [(F, "gx=d.gravity * math.sin(tilt),", "gx=-d.gravity * math.sin(tilt),")],
     "rolling friction removed": [(F, "if ROLLING:", "if False:"),
-                                 (I, "if ROLLING and not wall:", "if False:")],
+                                 (I, "            if ROLLING:\n", "            if False:\n")],
+    "boundary slip: spin term sign": [
+        # the slip is one function for pairs and boundaries: a boundary's spin term flipped
+        # is its spin passed negated, in both paths (forces: implicit/explicit; impulses)
+        (F, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, nz, overlap,",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, nz, overlap,"),
+        (F, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, 0.0, overlap,",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, 0.0, overlap,"),
+        (I, "contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn,",
+            "contact_impulse(ux, uy, uz, -wx, -wy, -wz, nx, ny, nz, fn,"),
+        (I, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2],",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nf[k, 0], nf[k, 1], nf[k, 2],")],
     "pair slip uses ω_i − ω_j (force path)": [
         (F, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
         (F, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
