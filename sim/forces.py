@@ -42,6 +42,7 @@ class ForceParams(NamedTuple):
     roll_cap: float      # cap of rolling friction per unit speed (kg/s)
     roughness: float     # half-width of the bottom-height noise q (m)
     bowl: float          # a of h(ρ) = a ρ² (1/m)
+    bowl_foot: float     # δ = 2 a r_p / (1 − 2 a r_p): the contact's foot at ρ (1 + δ) (1)
     dish_radius: float   # R (m)
     drive_acc: float     # A ω² (m/s²)
     omega: float         # ω (rad/s)
@@ -68,6 +69,7 @@ def force_params(scene) -> ForceParams:
     k_pair, k_wall = slip_compliance(scene)
     h = c.slip_response_time if c.shear_treatment == "implicit" else 0.0
     tilt = math.radians(g.tilt_deg)
+    bowl = g.bowl_coefficient if scene.effects.bottom == "parabolic" else 0.0
     return ForceParams(
         radius=r,
         mass=m,
@@ -79,7 +81,8 @@ def force_params(scene) -> ForceParams:
         roll=c.mu_r / r,
         roll_cap=m / h if h > 0 else math.inf,
         roughness=c.roughness,
-        bowl=g.bowl_coefficient if scene.effects.bottom == "parabolic" else 0.0,
+        bowl=bowl,
+        bowl_foot=2.0 * bowl * r / (1.0 - 2.0 * bowl * r),
         dish_radius=g.dish_radius,
         drive_acc=d.amplitude * scene.omega_drive**2,
         omega=scene.omega_drive,
@@ -96,7 +99,7 @@ def _off_vector(a, b, c, d, e, f):
 
 
 @law
-def _off_surface(x, y, z, height, bowl):
+def _off_surface(x, y, z, height, bowl, foot_shift):
     """Stands in for a bottom that is off (its branch is compiled out)."""
     return 0.0, 0.0, 1.0, math.inf
 
@@ -276,7 +279,7 @@ def make_force_kernel(laws: Laws):
                 q = 0.0
                 if ROUGH:
                     q = prm.roughness * rng_uniform(rng)
-                nx, ny, nz, gap = surface(x, y, z, q, prm.bowl)
+                nx, ny, nz, gap = surface(x, y, z, q, prm.bowl, prm.bowl_foot)
                 overlap = r - gap
                 if overlap > 0.0:
                     contacts += 1

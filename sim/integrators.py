@@ -162,19 +162,16 @@ def _refresh_pairs(pos, prm, ws, step):
     """
     n = pos.shape[0]
     ref = ws.ref
-    # whether any sphere moved that far, not how far the farthest did: a
-    # count vectorises, a float maximum would not (LLVM reorders a maximum
-    # only under fast-math's no-NaN flag); a NaN position is left to _check
-    far = prm.half_skin2
-    pf = pos.reshape(3 * n)
-    rf = ref.reshape(3 * n)
-    moved = 0
+    # a float maximum does not vectorise; a vectorised count of the spheres
+    # that moved too far was 2× faster alone but made the step 0.45 µs slower
+    # at N = 78 (measured, not understood; kept scalar)
+    moved = 0.0
     for i in range(n):
-        dx = pf[3 * i] - rf[3 * i]
-        dy = pf[3 * i + 1] - rf[3 * i + 1]
-        dz = pf[3 * i + 2] - rf[3 * i + 2]
-        moved += dx * dx + dy * dy + dz * dz > far
-    if moved > 0:
+        dx = pos[i, 0] - ref[i, 0]
+        dy = pos[i, 1] - ref[i, 1]
+        dz = pos[i, 2] - ref[i, 2]
+        moved = max(moved, dx * dx + dy * dy + dz * dz)
+    if moved > prm.half_skin2:
         count = build_pairs_into(pos, prm.cutoff, ws.pair_i, ws.pair_j, ws.cell, ws.order,
                                  ws.start)
         if count < 0:
@@ -202,21 +199,10 @@ def _check(pos, vel, limits, ws, step):
         status[2] = int(ws.diag[D_MAX_OVERLAP_SPHERE])
         return False
     vmax2 = limits[1] * limits[1]
-    # First a count of the spheres in trouble, in a loop without an early
-    # exit that LLVM vectorises; only if there is one, the loop below finds
-    # the first and what is wrong. (x − x is 0 for a finite x and NaN for
-    # inf or NaN; NaN != 0 holds.)
-    n = pos.shape[0]
-    pf = pos.reshape(3 * n)
-    vf = vel.reshape(3 * n)
-    trouble = 0
-    for i in range(n):
-        v2 = vf[3 * i] * vf[3 * i] + vf[3 * i + 1] * vf[3 * i + 1] + vf[3 * i + 2] * vf[3 * i + 2]
-        s = pf[3 * i] + pf[3 * i + 1] + pf[3 * i + 2] + v2
-        trouble += (s - s != 0.0) | (v2 > vmax2)
-    if trouble == 0:
-        return True
-    for i in range(n):
+    # one scalar loop with an early exit: a vectorised count first was faster
+    # alone but slower in the step, whose impulse pass has just written the
+    # velocities one by one (a wide load of fresh narrow stores stalls)
+    for i in range(pos.shape[0]):
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + vel[i, 2] * vel[i, 2]
         s = pos[i, 0] + pos[i, 1] + pos[i, 2] + v2
         if not np.isfinite(s):

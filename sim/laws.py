@@ -49,40 +49,40 @@ def slip_without_spin(ux, uy, uz, un, nx, ny, nz, wx, wy, wz, radius):
 
 
 @law
-def bowl_surface(x, y, z, height, bowl):
+def bowl_surface(x, y, z, height, bowl, foot_shift):
     """Normal and distance of a centre from the bottom z = a ρ² + q, at the contact.
 
     The contact lies at the foot ρ_f of the perpendicular from the centre to
-    the surface, not below the centre: with t the height of the centre above
-    the foot along the normal, ρ = ρ_f (1 − 2 a t), so ρ_f ≈ ρ (1 + 2 a r_p)
-    for a sphere touching the bottom. The normal at ρ instead of ρ_f would
-    tilt it by 2 a r_p of the slope (0.5 % at a = 0.5 1/m). One fixed-point
-    step from the vertical gap t₀ = z − a ρ² − q gives ρ_f/ρ = 1/(1 − u),
-    u = 2 a t₀, taken as 1 + u + u² (u ≤ 2 a r_p ≤ 5e-3 in contact: the
-    omitted u³ is 1e-7); its relative error is O(u s²), s ≤ 2aR ≤
-    :data:`sim.scene.MAX_BOWL_SLOPE`. The gap is the distance from the centre to
-    the tangent plane at that foot, (t₀ + a ρ² (ρ_f/ρ − 1)²) / √(1 + s_f²)
-    with s_f = 2 a ρ_f the slope there, and 1/√(1 + s²) = 1 − s²/2 + 3s⁴/8
-    to 5s⁶/16 (5e-9 at s = 0.05; the series to s² alone would err by 3s⁴/8,
-    5e-4 of a resting overlap). No division and no root: this runs for every
-    sphere every step. For a sphere far above the bottom the foot is off, but
-    the distance to any tangent plane of the convex bottom is never less
-    than the true one, so no contact is invented. Returns (n_x, n_y, n_z,
-    gap) (1, m).
+    the surface, not below the centre: with t the distance of the centre
+    from the foot, ρ = ρ_f (1 − 2 a t), so ρ_f = ρ (1 + δ) with
+    δ = 2 a t / (1 − 2 a t). The normal at ρ instead would be low by
+    2 a r_p of the slope (0.5 % at a = 0.5 1/m). ``foot_shift`` is δ at
+    t = r_p, the touching distance (:func:`sim.forces.force_params`): for a
+    sphere with overlap ξ (t = r_p − ξ) the slope is then high by 2 a ξ of
+    itself (2e-6 at the paper's a = 0.04 1/m and a resting overlap, 2.5e-5
+    at a = 0.5). A δ from the centre's own height (one fixed-point step)
+    would put five more dependent operations into every sphere's step for
+    that last 2 a ξ (measured +0.17 µs/step at N = 78). The gap is the
+    distance from the centre to the tangent plane at that foot, (t₀ + a ρ²
+    δ²) / √(1 + s_f²) with t₀ = z − a ρ² − q and s_f = 2 a ρ_f, second-order
+    accurate in the foot's error; 1/√(1 + s²) = 1 − s²/2 + 3s⁴/8 to 5s⁶/16
+    (5e-9 at s = 0.05; the series to s² alone would err by 3s⁴/8, 5e-4 of a
+    resting overlap). The bottom is convex, so the distance to any of its
+    tangent planes is never less than the true one: a contact is never
+    invented. Slope s ≤ 2aR ≤ :data:`sim.scene.MAX_BOWL_SLOPE`. Returns (n_x, n_y,
+    n_z, gap) (1, m).
     """
     rho2 = x * x + y * y
     lift = z - bowl * rho2 - height
-    u = 2.0 * bowl * lift
-    shift = u + u * u
-    b = bowl * (1.0 + shift)
+    b = bowl * (1.0 + foot_shift)
     s2 = 4.0 * b * b * rho2
     inv = 1.0 - s2 * (0.5 - 0.375 * s2)
     return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,
-            (lift + bowl * rho2 * shift * shift) * inv)
+            (lift + bowl * rho2 * foot_shift * foot_shift) * inv)
 
 
 @law
-def flat_surface(x, y, z, height, bowl):
+def flat_surface(x, y, z, height, bowl, foot_shift):
     """Normal and distance of a centre from the flat bottom z = q."""
     return 0.0, 0.0, 1.0, z - height
 

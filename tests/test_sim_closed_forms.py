@@ -127,35 +127,37 @@ def _initial_radial_acceleration(sc, a, rho):
 def test_bowl_normal_and_gap_are_those_at_the_foot_of_the_perpendicular(a):
     """The bottom's normal and gap (``sim.laws.bowl_surface``) against the exact foot.
 
-    The foot ρ_f of the perpendicular from a centre (ρ, z) to z = a ρ² + q
-    solves ρ − ρ_f + 2 a ρ_f (z − a ρ_f² − q) = 0 (the centre lies on the
-    normal there): solved by brentq, then n ∝ (−2 a ρ_f ρ̂, 1) and the gap
-    is the distance to the foot. Centres from 1.5 r_p above to 0.1 r_p into
-    the bottom, out to the largest ρ the steepest bowl allows (s = 0.05).
+    A centre placed at distance t along the normal n_f ∝ (−2 a ρ_f ρ̂, 1) of
+    the point ρ_f of z = a ρ² + q has its foot of the perpendicular there:
+    its normal must be n_f and its gap t. Touching distances (t = r_p, and
+    the overlaps of 1 and 4 resting spheres), out to the largest ρ the
+    steepest bowl allows (slope 0.05); farther off (t = 1.5 r_p) the gap may
+    be too large but never too small (no contact is invented).
     """
-    from scipy.optimize import brentq
-
+    from sim.forces import force_params
     from sim.laws import bowl_surface
 
+    shift = force_params(Scene().replace(**{"geometry.bowl_coefficient": a})).bowl_foot
     q = 2.0e-5
+    c, s = np.cos(0.7), np.sin(0.7)        # a ray at 40°: both n_x and n_y are exercised
     worst_n = worst_gap = 0.0
-    for rho in (0.0, 0.01, 0.03, 0.05):
-        for lift in (1.5 * R_P, R_P, 0.9 * R_P, -0.1 * R_P):
-            z = a * rho * rho + q + lift
-            foot = brentq(lambda f: rho - f + 2 * a * f * (z - a * f * f - q), 0.0, 2 * rho + 1.0)
-            normal = np.array([-2 * a * foot, 0.0, 1.0]) / np.hypot(2 * a * foot, 1.0)
-            gap = np.sign(z - a * foot**2 - q) * np.hypot(rho - foot, z - a * foot**2 - q)
-            # the sphere on a ray at 40° so that both n_x and n_y are exercised
-            c, s = np.cos(0.7), np.sin(0.7)
-            nx, ny, nz, got = bowl_surface(rho * c, rho * s, z, q, a)
+    for foot in (0.0, 0.01, 0.03, 0.05):
+        normal = np.array([-2 * a * foot, 1.0]) / np.hypot(2 * a * foot, 1.0)
+        for t in (R_P, R_P - STATIC_OVERLAP, R_P - 4 * STATIC_OVERLAP, 1.5 * R_P):
+            rho, z = foot + t * normal[0], a * foot**2 + q + t * normal[1]
+            nx, ny, nz, gap = bowl_surface(rho * c, rho * s, z, q, a, shift)
+            if t > R_P:
+                assert gap > t * (1.0 - 1e-8)
+                continue
             worst_n = max(worst_n, np.abs([nx - normal[0] * c, ny - normal[0] * s,
-                                            nz - normal[2]]).max())
-            worst_gap = max(worst_gap, abs(got - gap))
-    # measured: 7.2e-7 (normal: one fixed-point step for ρ_f, its error O(2 a t s²)) and
-    # 3.9e-11 m (gap) at a = 0.5, 2.9e-11 and 1e-17 m at a = 0.04; the normal at the
-    # centre's ρ instead is off by 2 a r_p s = 2.5e-4 at ρ = 50 mm, the series 1 − s²/2
-    # for 1/√(1 + s²) puts 1.2e-8 m into the gap
-    assert worst_n < 3e-6 and worst_gap < 1e-10
+                                            nz - normal[1]]).max())
+            worst_gap = max(worst_gap, abs(gap - t))
+    # measured: 4.1e-6 (normal: the foot taken at the touching distance r_p, so the slope
+    # is high by 2 a ξ of itself) and 3.9e-11 m (gap) at a = 0.5, 2.5e-8 and 7e-15 m at
+    # a = 0.04; the normal at the centre's ρ instead is off by 2 a r_p s = 2.5e-4 (a = 0.5)
+    # and 1.6e-6 (a = 0.04) at ρ = 50 mm, and the series 1 − s²/2 for 1/√(1 + s²) puts
+    # 1.2e-8 m into the gap
+    assert worst_n < {0.04: 1e-7, 0.5: 8e-6}[a] and worst_gap < 1e-10
 
 
 @pytest.mark.parametrize("integrator", INTEGRATORS)
@@ -178,7 +180,7 @@ def test_bowl_pulls_a_sphere_at_rest_inward_down_its_slope(integrator, rolling):
     factor = 5.0 / 7.0 if rolling else 1.0
     expected = -factor * G * slope / (1.0 + slope * slope)
     acc = _initial_radial_acceleration(sc, a, rho)
-    # measured: 1.0000011 (frictionless) and 1.000245 (rolling: the impulse
+    # measured: 1.0000010 (frictionless) and 1.000247 (rolling: the impulse
     # friction's start-up slip) of the closed form, both integrators; the
     # normal taken at the centre's ρ instead of the foot ρ_f costs 2 a r_p =
     # 4e-4 of the slope here (measured 0.99960 frictionless)
@@ -203,7 +205,7 @@ def test_steep_bowl_restoring_force_uses_the_normal_at_the_contact():
     The contact lies at the foot ρ_f ≈ ρ (1 + 2 a r_p) of the perpendicular;
     the normal at the centre's ρ is low by 2 a r_p = 0.5 % of the slope at
     a = 0.5 1/m (measured 0.99488 of the closed form). Measured with the
-    normal at the foot: 0.99985 (a frictionless sphere at ρ = 30 mm).
+    normal at the foot: 0.99987 (a frictionless sphere at ρ = 30 mm).
     """
     a, rho = 0.5, 0.03
     sc = scene(1, "verlet", **{"effects.bottom": "parabolic", "geometry.bowl_coefficient": a,
