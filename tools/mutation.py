@@ -316,8 +316,8 @@ ALT = {
             "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, nz, overlap,"),
         (F, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, 0.0, overlap,",
             "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, 0.0, overlap,"),
-        (I, "contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn,",
-            "contact_impulse(ux, uy, uz, -wx, -wy, -wz, nx, ny, nz, fn,"),
+        (I, "= contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn,",
+            "= contact_impulse(ux, uy, uz, -wx, -wy, -wz, nx, ny, nz, fn,"),
         (I, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2],",
             "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nf[k, 0], nf[k, 1], nf[k, 2],")],
     "pair slip uses ω_i − ω_j (force path)": [
@@ -384,14 +384,31 @@ def spelling_found(root: Path, mutant: Mutant) -> str | None:
 
 
 def check(mutants: list[Mutant], root: Path = ROOT) -> int:
-    """Print the spelling each mutant would apply to ``root``; 1 if any would be n/a."""
-    missing = 0
+    """Print the spelling each mutant would apply to ``root``; 1 if any would be n/a.
+
+    The mutated files are also compiled (in memory): a spelling that also
+    matches, say, a function's signature would make the mutant a syntax
+    error, "killed" by every test for the wrong reason.
+    """
+    missing = broken = 0
     for mu in mutants:
         found = spelling_found(root, mu)
         missing += found is None
-        print(f"{found or 'n/a':6s} {mu.name}")
-    print(f"{len(mutants) - missing} of {len(mutants)} mutants have a spelling in {root}")
-    return 1 if missing else 0
+        error = ""
+        if found is not None:
+            texts = {}
+            for path, old, new in (mu.edits if found == "edits" else mu.alt):
+                texts[path] = texts.get(path, (root / path).read_text()).replace(old, new)
+            for path, text in texts.items():
+                try:
+                    compile(text, path, "exec")
+                except SyntaxError as exc:
+                    error = f"  SYNTAX ERROR {path}:{exc.lineno}"
+            broken += bool(error)
+        print(f"{found or 'n/a':6s} {mu.name}{error}")
+    print(f"{len(mutants) - missing} of {len(mutants)} mutants have a spelling in {root}"
+          f"{f'; {broken} of them do not compile' if broken else ''}")
+    return 1 if missing or broken else 0
 
 
 def _restore(copy: Path, mutant: Mutant) -> None:
@@ -493,8 +510,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")
     parser.add_argument("--check", action="store_true",
-                        help="say which spelling of each mutant applies to this tree (exit 1 if any "
-                             "is n/a) and exit, running nothing")
+                        help="say which spelling of each mutant applies to this tree and whether the "
+                             "mutated files compile (exit 1 if any is n/a or does not), running no test")
     parser.add_argument("--skip-baseline", action="store_true",
                         help="do not check that the unmutated copy passes first")
     args = parser.parse_args(argv)
