@@ -162,6 +162,9 @@ def _refresh_pairs(pos, prm, ws, step):
     """
     n = pos.shape[0]
     ref = ws.ref
+    # a float maximum does not vectorise; a vectorised count of the spheres
+    # that moved too far was 2× faster alone but made the step 0.45 µs slower
+    # at N = 78 (measured, not understood; kept scalar)
     moved = 0.0
     for i in range(n):
         dx = pos[i, 0] - ref[i, 0]
@@ -196,6 +199,8 @@ def _check(pos, vel, limits, ws, step):
         status[2] = int(ws.diag[D_MAX_OVERLAP_SPHERE])
         return False
     vmax2 = limits[1] * limits[1]
+    # one scalar loop with an early exit: a vectorised count first was faster
+    # alone (0.085 → 0.075 µs at N = 78) but no faster in the step (measured)
     for i in range(pos.shape[0]):
         v2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + vel[i, 2] * vel[i, 2]
         s = pos[i, 0] + pos[i, 1] + pos[i, 2] + v2

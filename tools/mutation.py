@@ -22,6 +22,7 @@ Usage (from the repository root)::
     PYTHONPATH=$PWD python tools/mutation.py                      # all mutants, all sim tests
     PYTHONPATH=$PWD python tools/mutation.py --tests main         # only the tests main had
     PYTHONPATH=$PWD python tools/mutation.py --only planted --jobs 2 --out runs/mutation.json
+    PYTHONPATH=$PWD python tools/mutation.py --check                # every mutant still spelled?
 """
 
 from __future__ import annotations
@@ -248,12 +249,14 @@ MUTANTS = (
       (S, "p[P_GX] = d.gravity * math.sin(tilt)", "p[P_GX] = -d.gravity * math.sin(tilt)")),
 )
 #: The same bugs spelled for the rewritten kernel (branch kernel, "kernel: final": sim.laws,
-#: NamedTuple parameters, one contact path, contacts recorded per kind). Where the rewrite merged two code paths into one (the slip of pairs and
-#: boundaries, forces and impulses, is one function now), only one of the two old
-#: mutants has a spelling here; the other is n/a there.
+#: NamedTuple parameters, one contact path, contacts recorded per kind). Where the rewrite merged
+#: two code paths into one (the slip of pairs and boundaries, forces and impulses, is one
+#: function now), the boundary's bug is spelled where the boundary's spin enters that function.
+#: ``--check`` says whether every mutant still has a spelling in the tree (run it after an edit
+#: of the kernel).
 ALT = {
-    "bowl normal flipped": [(L, "return (-2.0 * bowl * x * inv, -2.0 * bowl * y * inv, inv,",
-                             "return (2.0 * bowl * x * inv, 2.0 * bowl * y * inv, inv,")],
+    "bowl normal flipped": [(L, "return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,",
+                             "return (2.0 * b * x * inv, 2.0 * b * y * inv, inv,")],
     "Hertz exponent 5/2": [(C, "* (youngs * overlap -", "* (youngs * overlap * overlap / 2.54e-5 -")],
     "normal force never clipped": [(C, "if f < 0.0:", "if False:")],
     "boundary torque sign": [(F, "qx = -r * (ny * tz - nz * ty)", "qx = r * (ny * tz - nz * ty)"),
@@ -267,10 +270,10 @@ ALT = {
     "drive turns clockwise": [(F, "m * prm.drive_acc * math.sin(phase)", "-m * prm.drive_acc * math.sin(phase)")],
     "drive x amplitude halved": [(F, "m * prm.drive_acc * math.cos(phase)",
                                   "0.5 * m * prm.drive_acc * math.cos(phase)")],
-    "bowl height sign in the gap": [(L, "(z - bowl * (x * x + y * y) - height) * inv",
-                                     "(z + bowl * (x * x + y * y) - height) * inv")],
-    "bowl normal: wrong second-order term": [(L, "inv = 1.0 - 2.0 * bowl * bowl * (x * x + y * y)",
-                                              "inv = 1.0 - 4.0 * bowl * bowl * (x * x + y * y)")],
+    "bowl height sign in the gap": [(L, "lift = z - bowl * rho2 - height",
+                                     "lift = z + bowl * rho2 - height")],
+    "bowl normal: wrong second-order term": [(L, "inv = 1.0 - s2 * (0.5 - 0.375 * s2)",
+                                              "inv = 1.0 - s2 * (1.0 - 0.375 * s2)")],
     "wall half a radius further out": [(F, "overlap = r - (prm.dish_radius - rho)",
                                         "overlap = 0.5 * r - (prm.dish_radius - rho)")],
     "wall normal flipped": [(F, "nx = -x * inv_rho", "nx = x * inv_rho"),
@@ -283,7 +286,7 @@ ALT = {
                                  "q = prm.roughness * (1.0 + rng_uniform(rng))")],
     "pair and wall impulse coefficients swapped": [
         (I, "            c = prm.impulse_pair\n", "            c = prm.impulse_wall\n"),
-        (I, "        c = prm.impulse_wall\n        for wall", "        c = prm.impulse_pair\n        for wall")],
+        (I, "        c = prm.impulse_wall\n        # The bottom", "        c = prm.impulse_pair\n        # The bottom")],
     "impulse Coulomb cap doubled": [(I, "prm.shear_cap * fn)", "2.0 * prm.shear_cap * fn)")],
     "impulse slip: spin term sign": [
         (L, "ux - un * nx + radius * (ny * wz - nz * wy)", "ux - un * nx - radius * (ny * wz - nz * wy)"),
@@ -306,7 +309,18 @@ ALT = {
                                         (I, "rolling_cap=c.mu_r / r * dt,", "rolling_cap=c.mu_r / (2.0 * r) * dt,")],
     "tilt tips gravity the other way": [(F, "gx=d.gravity * math.sin(tilt),", "gx=-d.gravity * math.sin(tilt),")],
     "rolling friction removed": [(F, "if ROLLING:", "if False:"),
-                                 (I, "if ROLLING and not wall:", "if False:")],
+                                 (I, "            if ROLLING:\n", "            if False:\n")],
+    "boundary slip: spin term sign": [
+        # the slip is one function for pairs and boundaries: a boundary's spin term flipped
+        # is its spin passed negated, in both paths (forces: implicit/explicit; impulses)
+        (F, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, nz, overlap,",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, nz, overlap,"),
+        (F, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nx, ny, 0.0, overlap,",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nx, ny, 0.0, overlap,"),
+        (I, "= contact_impulse(ux, uy, uz, wx, wy, wz, nx, ny, nz, fn,",
+            "= contact_impulse(ux, uy, uz, -wx, -wy, -wz, nx, ny, nz, fn,"),
+        (I, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2],",
+            "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nf[k, 0], nf[k, 1], nf[k, 2],")],
     "pair slip uses ω_i − ω_j (force path)": [
         (F, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
         (F, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
@@ -359,6 +373,43 @@ def _apply(copy: Path, mutant: Mutant) -> str | None:
             target.write_text(target.read_text().replace(old, new))
         return None
     return "not found: " + "; ".join(missing)
+
+
+def spelling_found(root: Path, mutant: Mutant) -> str | None:
+    """Which spelling of a mutant applies to the tree at ``root``: "edits", "alt" or None (n/a)."""
+    for label, edits in (("edits", mutant.edits), ("alt", mutant.alt)):
+        if edits and all((root / path).exists() and old in (root / path).read_text()
+                         for path, old, _ in edits):
+            return label
+    return None
+
+
+def check(mutants: list[Mutant], root: Path = ROOT) -> int:
+    """Print the spelling each mutant would apply to ``root``; 1 if any would be n/a.
+
+    The mutated files are also compiled (in memory): a spelling that also
+    matches, say, a function's signature would make the mutant a syntax
+    error, "killed" by every test for the wrong reason.
+    """
+    missing = broken = 0
+    for mu in mutants:
+        found = spelling_found(root, mu)
+        missing += found is None
+        error = ""
+        if found is not None:
+            texts = {}
+            for path, old, new in (mu.edits if found == "edits" else mu.alt):
+                texts[path] = texts.get(path, (root / path).read_text()).replace(old, new)
+            for path, text in texts.items():
+                try:
+                    compile(text, path, "exec")
+                except SyntaxError as exc:
+                    error = f"  SYNTAX ERROR {path}:{exc.lineno}"
+            broken += bool(error)
+        print(f"{found or 'n/a':6s} {mu.name}{error}")
+    print(f"{len(mutants) - missing} of {len(mutants)} mutants have a spelling in {root}"
+          f"{f'; {broken} of them do not compile' if broken else ''}")
+    return 1 if missing or broken else 0
 
 
 def _restore(copy: Path, mutant: Mutant) -> None:
@@ -459,6 +510,9 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per mutant")
     parser.add_argument("--out", default=None, help="write the results as JSON here")
     parser.add_argument("--list", action="store_true", help="list the mutants and exit")
+    parser.add_argument("--check", action="store_true",
+                        help="say which spelling of each mutant applies to this tree and whether the "
+                             "mutated files compile (exit 1 if any is n/a or does not), running no test")
     parser.add_argument("--skip-baseline", action="store_true",
                         help="do not check that the unmutated copy passes first")
     args = parser.parse_args(argv)
@@ -467,6 +521,8 @@ def main(argv=None) -> int:
         for mu in mutants:
             print(f"{mu.group:12s} {mu.name}")
         return 0
+    if args.check:
+        return check(mutants)
     if args.tests == "all":
         tests = NEW_TESTS + MAIN_TESTS
     elif args.tests == "main":
