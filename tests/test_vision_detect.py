@@ -163,3 +163,36 @@ def test_tracer_anywhere_in_a_lattice_cell_is_found(detector):
     est = np.array([DETECTORS[detector](f, cal) for f in render_frames(pos, 0, CAM)])
     assert np.isfinite(est).all()
     assert np.abs(est - truth).max() < (1.0 if detector == "paper" else 0.05)
+
+
+def test_outline_fit_reaches_the_weighted_least_squares_bound():
+    """Edge points of unequal noise: the centre's scatter is the weighted
+    least-squares (Cramer-Rao) bound, [(J^T W J)^-1]_xx with J_i = (cos, sin,
+    1) theta_i (centre and size) and W = 1 / sigma_i^2, not the larger one of
+    equal weights. The fit estimates the weights from its own
+    residuals (``_variance_weights``); pts[:, 2] = 1 / sigma_i^2 gives their
+    shape (k = 1 px^2, s0 = 0), rejection is off (reject_px 10 px)."""
+    from vision.detectors.improved import _fit_outline
+
+    rng = np.random.default_rng(5)
+    r = 10.0
+    theta = np.linspace(0.0, 2 * np.pi, 96, endpoint=False)
+    sigma = np.where(np.cos(theta) > 0, 0.02, 0.2)  # one side 10x noisier (px)
+    jac = np.column_stack([np.cos(theta), np.sin(theta), np.ones_like(theta)])
+    bound = np.linalg.inv(jac.T @ (jac / sigma[:, None] ** 2))[0, 0]
+    h = np.linalg.inv(jac.T @ jac)
+    equal = (h @ jac.T @ (jac * sigma[:, None] ** 2) @ h)[0, 0]
+    xs = []
+    keep = np.empty(theta.size, np.bool_)
+    for _ in range(400):
+        rad = r + rng.normal(0.0, sigma)
+        pts = np.column_stack([50.0 + rad * np.cos(theta), 40.0 + rad * np.sin(theta),
+                               1.0 / sigma ** 2])
+        x, y, rho, used = _fit_outline(pts, theta.size, 50.3, 39.8, 1 / r ** 2, 0.0,
+                                       1 / r ** 2, r, 10.0, keep)
+        xs.append(x - 50.0)
+    var = float(np.var(xs))
+    # measured (seed 5): var / bound = 1.20 (the weights are estimated); equal weights
+    # give equal / bound = 5.6
+    assert var < 1.5 * bound
+    assert var < equal / 3

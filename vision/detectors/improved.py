@@ -20,8 +20,11 @@ short lines through the tracer, about 1,000 px), all of them used:
    dish wall or the image edge give no point. The outline (a circle, or the
    calibration's ellipse; its size free, so a uniform radial bias of the
    edges does not move it) is fitted to the points with rejection of
-   outliers (a touching sphere, dust): ``_fit_outline``. Twice, about the
-   new centre. Against the wall the arc that is left fixes the centre.
+   outliers (a touching sphere, dust): ``_fit_outline``, then weighted by
+   each point's error variance, s0 + noise^2 var / contrast^2, both terms
+   from the residuals (``_variance_weights``: a blurred or low-contrast edge
+   counts less where noise dominates). Twice, about the new centre. Against
+   the wall the arc that is left fixes the centre.
 3. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
@@ -65,7 +68,7 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
     n_lo = max(lo, int(math.floor(c_along - r - 2.0 * m - 4.0)))
     n_hi = min(hi, int(math.ceil(c_along + r + 2.0 * m + 4.0)))
     if n_hi - n_lo < 4:
-        return NAN, NAN, False, False
+        return NAN, NAN, False, False, 0.0, 0.0
     # Dark pixels nearest to the expected centre on each side.
     ic = min(max(int(math.floor(c_along + 0.5)), n_lo), n_hi)
     a = -1
@@ -77,7 +80,7 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
                 a = i
             b = i
     if a < 0:
-        return NAN, NAN, False, False
+        return NAN, NAN, False, False, 0.0, 0.0
     # Extend each end along the run (the disc may reach beyond ic +- reach).
     while a - 1 >= n_lo and px(frame, axis, fixed, a - 1) < threshold:
         a -= 1
@@ -101,9 +104,11 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
     dark = s / cnt
     lim_lo = int(math.ceil(lo + wall_px))
     lim_hi = int(math.floor(hi - wall_px))
-    left, left_ok = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi, a, b)
-    right, right_ok = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi, a, b)
-    return left, right, left_ok, right_ok
+    left, left_ok, wl = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi,
+                              a, b)
+    right, right_ok, wr = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi,
+                                a, b)
+    return left, right, left_ok, right_ok, wl, wr
 
 
 @njit(cache=True)
@@ -124,7 +129,11 @@ def _crossing(frame, axis, fixed, a, sgn, reach, level):
 @njit(cache=True)
 def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
                  run_a, run_b):
-    """Half-width m of the edge window from the edge's own blur; 0 = no room.
+    """(m, var): half-width m of the edge window from the edge's own blur (0 = no
+    room) and var, the located end's variance along the line in units of
+    noise^2 / contrast^2: 2 for a sharp edge (two pixels' area), 2 pi s^2 for
+    a blurred one (the half-level crossing, the profile's slope contrast /
+    sqrt(2 pi s^2) there, s^2 = sigma^2 + 1/12).
 
     Levels from just beyond the widest window give the 25 % and 75 %
     crossings; their distance w is 1.349 sqrt(sigma^2 + 1/12) for a Gaussian
@@ -139,7 +148,7 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
             break
         mm -= 1
     if mm < 1:
-        return 0
+        return 0, 0.0
     bg = 0.5 * (px(frame, axis, fixed, a + sgn * (mm + 1))
                 + px(frame, axis, fixed, a + sgn * (mm + 2)))
     dark = dark_run
@@ -151,23 +160,26 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0:
-        return 0
+        return 0, 0.0
     x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark))
     x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark))
     if not (math.isfinite(x25) and math.isfinite(x75)):
-        return mm
+        return mm, 2.0 * mm
     w = abs(x75 - x25)
     if w <= 1.0:
-        return 1  # a sharp edge: interpolated between pixel centres, w lies in [0.5, 1]
+        return 1, 2.0  # a sharp edge: interpolated between pixel centres, w lies in [0.5, 1]
     sig2 = (w / 1.349) ** 2 - 1.0 / 12.0
     sig = math.sqrt(sig2) if sig2 > 0 else 0.0
-    return max(1, min(int(math.ceil(2.0 * sig + 0.5)), mm))
+    m = max(1, min(int(math.ceil(2.0 * sig + 0.5)), mm))
+    # the edge's slope along the line is contrast / sqrt(2 pi s^2), s^2 = sigma^2 + 1/12,
+    # whatever window there is room for
+    return m, max(2.0 * math.pi * (w / 1.349) ** 2, 2.0)
 
 
 @njit(cache=True)
 def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
-    the side ``sgn`` (-1: below a, +1: above a); (position, ok).
+    the side ``sgn`` (-1: below a, +1: above a).
 
     The window is the 2m px about the crossing, m from the edge's own blur
     (``_blur_window``, at most m_max): a window no wider than the blur keeps a
@@ -179,15 +191,18 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     tracer (dark) from the two just inside it when they are dark (its shading
     varies over the disc), else the run's mean. Not ok when the window and
     its floor pixels do not fit in lim_lo..lim_hi (the wall, the frame).
+    Returns (position, ok, contrast^2 / var), var from ``_blur_window``: the
+    noise's share of the position's variance along the line is noise^2 var /
+    contrast^2.
     """
-    m = _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
-                     run_a, run_b)
+    m, var = _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
+                          lim_hi, run_a, run_b)
     if m < 1:
-        return NAN, False
+        return NAN, False, 0.0
     # the wall's edge is blurred as much as this one: its floor pixels keep m px from it
     o2 = a + sgn * (m + 2)
     if o2 < lim_lo + (m - 1) or o2 > lim_hi - (m - 1):
-        return NAN, False
+        return NAN, False, 0.0
     bg = 0.5 * (px(frame, axis, fixed, a + sgn * (m + 1)) + px(frame, axis, fixed, o2))
     # the tracer's level just inside the window
     i1 = a - sgn * m
@@ -199,7 +214,10 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0 or bg < threshold:
-        return NAN, False
+        return NAN, False, 0.0
+    # the located end's variance along the line is noise^2 var / contrast^2 (the noise
+    # common to the frame): its weight in the fit
+    wgt = (bg - dark) ** 2 / var
     if m > 1:
         # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
         # blind to the blur's tails that a finite window cuts)
@@ -210,18 +228,18 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
             i += sgn
             v = px(frame, axis, fixed, i)
             if v >= half and prev < half:
-                return (i - sgn) + sgn * (half - prev) / (v - prev), True
+                return (i - sgn) + sgn * (half - prev) / (v - prev), True, wgt
             prev = v
-        return NAN, False
+        return NAN, False, 0.0
     inv = 1.0 / (bg - dark)
     cov = 0.0
     if sgn < 0:
         for i in range(a - m, a + m):
             cov += (bg - px(frame, axis, fixed, i)) * inv
-        return (a + m - 0.5) - cov, True
+        return (a + m - 0.5) - cov, True, wgt
     for i in range(a - m + 1, a + m + 1):
         cov += (bg - px(frame, axis, fixed, i)) * inv
-    return (a - m + 0.5) + cov, True
+    return (a - m + 0.5) + cov, True, wgt
 
 
 @njit(cache=True)
@@ -279,7 +297,9 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
     per axis, evenly spaced): there the outline crosses the line at no more
     than asin(span) from square, so the edge window stays narrow. Each clean
     end (``_chord``: its window inside the dish and on the frame) is a point
-    pts[k] = (x, y); returns the count.
+    pts[k] = (x, y, contrast^2 / var): the last, the inverse of its error's
+    variance normal to the outline in units of the noise's (``_edge``; the
+    error along the line times cos); returns the count.
     """
     h, w = frame.shape
     reach = span * r
@@ -305,8 +325,12 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
             # the line crosses the outline at cos(angle) = hc / r from square: a blur
             # spreads over 1 / cos as many px along it
             m_line = int(m * min(r / hc, 2.0) + 0.5)
-            left, right, lok, rok = _chord(frame, axis, fixed, lo, hi, c_along + off, r,
-                                           threshold, m_line, wall_px)
+            # the cosine of the angle between the line and the outline's normal where
+            # each end is expected
+            cs0 = _cos_to_line(axis, off - hc, d, n11, n12, n22)
+            cs1 = _cos_to_line(axis, off + hc, d, n11, n12, n22)
+            left, right, lok, rok, wl, wr = _chord(frame, axis, fixed, lo, hi, c_along + off,
+                                                   r, threshold, m_line, wall_px)
             if lok and rok and right - left < 0.3 * hc:
                 continue  # a sliver, not the disc
             for e in range(2):
@@ -320,8 +344,26 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
                 else:
                     pts[n, 0] = fixed
                     pts[n, 1] = pos
+                # a point's error normal to the outline is cos times its error along the line
+                cs = cs0 if e == 0 else cs1
+                cos2 = max(cs * cs, 0.25)  # lines within 0.75 r: cos^2 >= 0.44 on a circle
+                pts[n, 2] = (wl if e == 0 else wr) / cos2
                 n += 1
     return n
+
+
+@njit(cache=True)
+def _cos_to_line(axis, t, d, n11, n12, n22):
+    """|cos| of the angle between a line of ``axis`` and the outline's normal at the
+    point t along, d across the line from the centre."""
+    dx = t if axis == 0 else d
+    dy = d if axis == 0 else t
+    gx = n11 * dx + n12 * dy
+    gy = n12 * dx + n22 * dy
+    g = math.hypot(gx, gy)
+    if g <= 0.0:
+        return 1.0
+    return abs(gx if axis == 0 else gy) / g
 
 
 @njit(cache=True)
@@ -333,15 +375,20 @@ def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
     the sphere's height above the floor) changes rho, not the centre, on a
     full outline or on an arc. Points farther than max(3 sigma, reject_px)
     from the outline are left out (a touching sphere, dust, a shadow's edge
-    in the window) and the fit repeated. Returns (x, y, rho, n_used).
+    in the window) and the fit repeated. Once that has converged, the points
+    are weighted by their own error's variance (``_variance_weights``; pts[:, 2]
+    is contrast^2 / var of each point) and the fit goes on from there.
+    Returns (x, y, rho, n_used).
     """
     cxf = x0
     cyf = y0
     rho = 1.0
+    wts = np.ones(n)
+    weighted = False
     for i in range(n):
         keep[i] = True
     used = n
-    for it in range(8):
+    for it in range(10):
         # normal equations of the linearised residuals
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
         b0 = b1 = b2 = 0.0
@@ -360,15 +407,16 @@ def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
             e = sq - rho
             jx = -gx / sq
             jy = -gy / sq
-            a00 += jx * jx
-            a01 += jx * jy
-            a02 -= jx
-            a11 += jy * jy
-            a12 -= jy
-            a22 += 1.0
-            b0 -= jx * e
-            b1 -= jy * e
-            b2 += e
+            wi = wts[i]
+            a00 += wi * jx * jx
+            a01 += wi * jx * jy
+            a02 -= wi * jx
+            a11 += wi * jy * jy
+            a12 -= wi * jy
+            a22 += wi
+            b0 -= wi * jx * e
+            b1 -= wi * jy * e
+            b2 += wi * e
             used += 1
         if used < 5:
             return NAN, NAN, NAN, used
@@ -377,7 +425,7 @@ def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
         c01 = a02 * a12 - a01 * a22
         c02 = a01 * a12 - a02 * a11
         det = a00 * c00 + a01 * c01 + a02 * c02
-        if abs(det) < 1e-12:
+        if abs(det) < 1e-12 * (a22 / used) ** 3:
             return NAN, NAN, NAN, used
         c11 = a00 * a22 - a02 * a02
         c12 = a01 * a02 - a00 * a12
@@ -410,8 +458,70 @@ def _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep):
                         keep[i] = False
                         changed = True
             if not changed and abs(d0) + abs(d1) < 1e-4:
-                break
+                if weighted:
+                    break
+                weighted = _variance_weights(pts, n, keep, cxf, cyf, rho, n11, n12, n22, r,
+                                             wts)
+                if not weighted:
+                    break
     return cxf, cyf, rho, used
+
+
+@njit(cache=True)
+def _variance_weights(pts, n, keep, cxf, cyf, rho, n11, n12, n22, r, wts):
+    """Weights 1 / (s0 + k u_i) of the edge points from the unweighted fit's residuals.
+
+    A point's error has a part that a frame's noise makes, k u_i with u_i =
+    var_i / contrast_i^2 (``_edge``; k the noise's variance) and a part that
+    does not shrink with contrast (shading, a shadow, the pixel grid): s0.
+    Both from the least-squares fit of the squared residuals e_i^2 = s0 +
+    k u_i over the points kept. Where noise dominates the weights follow
+    contrast^2 / var (a blurred edge counts less); where the rest does,
+    they are equal. False (weights left at 1) when neither is positive.
+    """
+    su = suu = se = sue = 0.0
+    cnt = 0
+    for i in range(n):
+        if not keep[i] or pts[i, 2] <= 0.0:
+            continue
+        dx = pts[i, 0] - cxf
+        dy = pts[i, 1] - cyf
+        q = dx * (n11 * dx + n12 * dy) + dy * (n12 * dx + n22 * dy)
+        e = (math.sqrt(max(q, 0.0)) - rho) * r
+        u = 1.0 / pts[i, 2]
+        su += u
+        suu += u * u
+        se += e * e
+        sue += u * e * e
+        cnt += 1
+    if cnt < 8:
+        return False
+    den = cnt * suu - su * su
+    if den <= 0.0:
+        return False
+    k = (cnt * sue - su * se) / den
+    s0 = (se - k * su) / cnt
+    if k <= 0.0:
+        return False  # no noise term: equal weights
+    if s0 < 0.0:
+        # all noise: refit e^2 = k u alone
+        k = sue / suu
+        s0 = 0.0
+    for i in range(n):
+        if pts[i, 2] > 0.0:
+            wts[i] = 1.0 / (s0 + k / pts[i, 2])
+        else:
+            wts[i] = 0.0
+    # scale to a mean of 1 (the singularity test's scale)
+    m = 0.0
+    for i in range(n):
+        m += wts[i]
+    m /= n
+    if m <= 0.0:
+        return False
+    for i in range(n):
+        wts[i] /= m
+    return True
 
 
 @njit(cache=True)
@@ -424,7 +534,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
     the wall or the image edge the cut ends give no point and the arc that is
     left fixes the centre.
     """
-    pts = np.empty((_MAX_POINTS, 2))
+    pts = np.empty((_MAX_POINTS, 3))
     keep = np.empty(_MAX_POINTS, np.bool_)
     for it in range(2):
         n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
