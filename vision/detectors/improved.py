@@ -199,8 +199,8 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
                           lim_hi, run_a, run_b)
     if m < 1:
         return NAN, False, 0.0
-    # the wall's edge is blurred as much as this one: its floor pixels keep m px from it
-    o2 = a + sgn * (m + 2)
+    # the wall's edge is blurred as much as this one: the floor pixel keeps m px from it
+    o2 = a + sgn * (m + 1)
     if o2 < lim_lo + (m - 1) or o2 > lim_hi - (m - 1):
         return NAN, False, 0.0
     # The floor's level at the edge: the nearest pixel the blur leaves clean. Where a
