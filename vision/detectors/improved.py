@@ -226,16 +226,10 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     if m > 1:
         # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
         # blind to the blur's tails that a finite window cuts)
-        half = 0.5 * (bg + dark)
-        i = a - sgn * m
-        prev = px(frame, axis, fixed, i)
-        for k in range(2 * m + 1):
-            i += sgn
-            v = px(frame, axis, fixed, i)
-            if v >= half and prev < half:
-                return (i - sgn) + sgn * (half - prev) / (v - prev), True, wgt
-            prev = v
-        return NAN, False, 0.0
+        x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark))
+        if x != x:
+            return NAN, False, 0.0
+        return x, True, wgt
     inv = 1.0 / (bg - dark)
     cov = 0.0
     if sgn < 0:
