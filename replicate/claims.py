@@ -202,6 +202,21 @@ def _c2_earlier(df, pv):
                  AGREES if ok else DISAGREES, found)
 
 
+def _c3_split(df, p, paper, fcc_min):
+    """C3's two sets of N, the same for both readings but for the rotation mode's floor:
+    the rotation mode (f_cc ≥ ``fcc_min`` Hz and above twice its error) and N >
+    coincide_above_n. Returns (rot, high, None), or a NOT_TESTED claim third when
+    either set is empty."""
+    d = df[np.isfinite(df["fcm"]) & np.isfinite(df["fcc"])] if "fcm" in df else df.iloc[0:0]
+    rot = d[(d["fcc"] >= fcc_min) & (d["fcc"] > 2 * d["fcc_err"])]
+    high = d[d["N"] > p["coincide_above_n"]]
+    if len(rot) == 0 or len(high) == 0:
+        return rot, high, Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz",
+                                NOT_TESTED, f"needs N in the rotation mode ({len(rot)}) and N > "
+                                            f"{p['coincide_above_n']} ({len(high)})")
+    return rot, high, None
+
+
 def _c3_measure(rot, high, p):
     """C3's numbers, the same for both readings (they differ in which N are the rotation
     mode): |f_cm|/f_cc there, |f_cc − f_cm| and its σ for N > coincide_above_n, both
@@ -218,13 +233,9 @@ def _c3_earlier(df, pv):
     p = _earlier(pv, "C3")
     paper = (f"|f_cm| < {p['rotation_ratio_max']:g} f_cc in rotation; |f_cc − f_cm| ≤ "
              f"{p['coincide_tolerance_hz']:g} Hz for N > {p['coincide_above_n']}")
-    d = df[np.isfinite(df["fcm"]) & np.isfinite(df["fcc"])] if "fcm" in df else df.iloc[0:0]
-    rot = d[d["fcc"] > 2 * d["fcc_err"]]
-    high = d[d["N"] > p["coincide_above_n"]]
-    if len(rot) == 0 or len(high) == 0:
-        return Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
-                     f"needs N in the rotation mode ({len(rot)}) and N > "
-                     f"{p['coincide_above_n']} ({len(high)})")
+    rot, high, untested = _c3_split(df, p, paper, fcc_min=-math.inf)
+    if untested is not None:
+        return untested
     ratio, diff, sig, ok_rot, ok_high, k = _c3_measure(rot, high, p)
     found = (f"rotation mode (N = {', '.join(str(int(n)) for n in rot['N'])}): |f_cm|/f_cc ≤ "
              f"{ratio.max():.2f}; N > {p['coincide_above_n']}: max |f_cc − f_cm| = "
@@ -433,13 +444,9 @@ def _c3(df, pv):
     paper = (f"|f_cm| < {p['rotation_ratio_max']:g} f_cc where f_cc ≥ "
              f"{p['rotation_fcc_min_hz']:g} Hz; |f_cc − f_cm| ≤ {p['coincide_tolerance_hz']:g} Hz "
              f"for N > {p['coincide_above_n']}")
-    d = df[np.isfinite(df["fcm"]) & np.isfinite(df["fcc"])] if "fcm" in df else df.iloc[0:0]
-    rot = d[(d["fcc"] >= p["rotation_fcc_min_hz"]) & (d["fcc"] > 2 * d["fcc_err"])]
-    high = d[d["N"] > p["coincide_above_n"]]
-    if len(rot) == 0 or len(high) == 0:
-        return Claim("C3", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
-                     f"needs N in the rotation mode ({len(rot)}) and N > "
-                     f"{p['coincide_above_n']} ({len(high)})")
+    rot, high, untested = _c3_split(df, p, paper, fcc_min=p["rotation_fcc_min_hz"])
+    if untested is not None:
+        return untested
     ratio, diff, sig, ok_rot, ok_high, k = _c3_measure(rot, high, p)
     found = (f"rotation mode (f_cc ≥ {p['rotation_fcc_min_hz']:g} Hz: N = "
              f"{', '.join(str(int(n)) for n in rot['N'])}): |f_cm|/f_cc ≤ {ratio.max():.2f}; "
