@@ -23,7 +23,7 @@ import math
 from functools import lru_cache
 from typing import NamedTuple
 
-from sim.contacts import implicit_viscous_coefficient, law, rng_uniform
+from sim.contacts import implicit_viscous_coefficient, law, rng_next
 from sim.laws import Laws
 from sim.workspace import D_CONTACTS, D_MAX_OVERLAP, D_MAX_OVERLAP_SPHERE
 
@@ -264,6 +264,7 @@ def make_force_kernel(laws: Laws):
 
         wall_reach = max(prm.dish_radius - r, 0.0)
         wall_reach2 = wall_reach * wall_reach
+        rng_state = rng[0]
         for i in range(n):
             force[i, 0] += bx
             force[i, 1] += by
@@ -278,7 +279,8 @@ def make_force_kernel(laws: Laws):
             if BOTTOM:
                 q = 0.0
                 if ROUGH:
-                    q = prm.roughness * rng_uniform(rng)
+                    rng_state, u = rng_next(rng_state)
+                    q = prm.roughness * u
                 nx, ny, nz, gap = surface(x, y, z, q, prm.bowl, prm.bowl_foot)
                 overlap = r - gap
                 if overlap > 0.0:
@@ -350,6 +352,7 @@ def make_force_kernel(laws: Laws):
                             wall_nf[n_wall, 2] = 0.0
                             wall_nf[n_wall, 3] = fn
                             n_wall += 1
+        rng[0] = rng_state
         counts[0] = n_pair
         counts[1] = n_bottom
         counts[2] = n_wall

@@ -62,7 +62,7 @@ from sim.contacts import law
 from sim.forces import ForceParams, force_params, make_force_kernel
 from sim.impulses import ImpulseParams, impulse_params, make_impulse_pass
 from sim.laws import Laws
-from sim.neighbours import build_pairs_into
+from sim.neighbours import build_pairs_into, spread_pairs
 from sim.scene import SLIP_RESPONSE_BOUND  # noqa: F401  (re-exported: the bounds derived here)
 from sim.workspace import D_MAX_OVERLAP, D_MAX_OVERLAP_SPHERE
 
@@ -178,6 +178,7 @@ def _refresh_pairs(pos, prm, ws, step):
             ws.status[0] = PAIR_LIST_FULL
             ws.status[1] = step
             return False
+        spread_pairs(ws.pair_i, ws.pair_j, count, ws.pair_spare, ws.last_use)
         ws.n_pairs[0] = count
         for i in range(n):
             ref[i, 0] = pos[i, 0]

@@ -118,3 +118,66 @@ def build_pairs(pos: np.ndarray, cutoff: float, pair_i: np.ndarray, pair_j: np.n
     work = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     start = np.zeros(cell_capacity(n) + 1, dtype=np.int64)
     return build_pairs_into(pos, cutoff, pair_i, pair_j, work[0], work[1], start)
+
+
+#: How many consecutive pairs of the list :func:`spread_pairs` keeps free of
+#: a shared sphere, and how many pending pairs it looks at to find one.
+SPREAD_WINDOW = 6
+SPREAD_SCAN = 24
+
+
+@nb.njit(cache=True)
+def spread_pairs(pair_i, pair_j, count, spare, last_use):
+    """Reorder the first ``count`` pairs so that no sphere appears twice in
+    any :data:`SPREAD_WINDOW` consecutive pairs, where a greedy pick finds one.
+
+    The impulse pass visits the contacts in the list's order, one after the
+    other (Gauss–Seidel), and a contact reads the velocities the previous one
+    wrote when they share a sphere: in the order of the cell search (sphere
+    i with each of its neighbours j > i in turn) almost every contact waits
+    for the one before it. Spread apart, consecutive contacts are independent
+    and the processor overlaps them. Any order is a valid Gauss–Seidel pass;
+    this one is deterministic (a function of the list alone).
+
+    Parameters
+    ----------
+    pair_i, pair_j : (capacity,) int64 arrays, reordered in place.
+    count : int
+    spare : (3, capacity) int64 array; last_use : (N,) int64 array
+        Work space.
+    """
+    window = SPREAD_WINDOW
+    for s in range(last_use.shape[0]):
+        last_use[s] = -window
+    si = spare[0]
+    sj = spare[1]
+    follow = spare[2]
+    for k in range(count):
+        si[k] = pair_i[k]
+        sj[k] = pair_j[k]
+        follow[k] = k + 1
+    head = 0
+    for p in range(count):
+        chosen = head
+        before = -1
+        prev = -1
+        k = head
+        for _ in range(SPREAD_SCAN):
+            if k >= count:
+                break
+            if p - last_use[si[k]] >= window and p - last_use[sj[k]] >= window:
+                chosen = k
+                before = prev
+                break
+            prev = k
+            k = follow[k]
+        if before < 0:   # the head, found or (none found) taken anyway
+            head = follow[chosen]
+        else:
+            follow[before] = follow[chosen]
+        a = si[chosen]
+        b = sj[chosen]
+        pair_i[p] = a
+        pair_j[p] = b
+        last_use[a] = p
+        last_use[b] = p

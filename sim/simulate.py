@@ -25,7 +25,7 @@ from sim.integrators import (
     step_params,
 )
 from sim.laws import Laws
-from sim.neighbours import build_pairs_into
+from sim.neighbours import build_pairs_into, spread_pairs
 from sim.scene import Scene, SceneError
 from sim.workspace import D_MAX_OVERLAP, make_workspace
 
@@ -222,6 +222,7 @@ class Simulation:
                                   ws.order, ws.start) if self.laws.pairs else 0)
         if count < 0:
             raise SceneError("the initial state has more close pairs than a monolayer allows")
+        spread_pairs(ws.pair_i, ws.pair_j, count, ws.pair_spare, ws.last_use)
         ws.n_pairs[0] = count
         vel = np.ascontiguousarray(state.vel)
         omega = np.ascontiguousarray(state.omega) if self.laws.spin else np.zeros_like(pos)

@@ -37,6 +37,8 @@ class Workspace(NamedTuple):
         The bottom roughness generator (:func:`sim.contacts.rng_uniform`).
     pair_i, pair_j : (P,) int64; n_pairs : (1,) int64
         The neighbour list (:mod:`sim.neighbours`).
+    pair_spare : (3, P) int64; last_use : (N,) int64
+        :func:`sim.neighbours.spread_pairs`'s work space.
     ref : (N, 3) float
         Positions at the last neighbour-list build (m).
     cell, order : (N,) int64; start : (cells + 1,) int64
@@ -63,6 +65,8 @@ class Workspace(NamedTuple):
     pair_i: np.ndarray
     pair_j: np.ndarray
     n_pairs: np.ndarray
+    pair_spare: np.ndarray
+    last_use: np.ndarray
     ref: np.ndarray
     cell: np.ndarray
     order: np.ndarray
@@ -90,6 +94,8 @@ def make_workspace(n: int, seed: int) -> Workspace:
         pair_i=np.zeros(pairs, dtype=np.int64),
         pair_j=np.zeros(pairs, dtype=np.int64),
         n_pairs=np.zeros(1, dtype=np.int64),
+        pair_spare=np.zeros((3, pairs), dtype=np.int64),
+        last_use=np.zeros(n, dtype=np.int64),
         ref=np.zeros((n, 3)),
         cell=np.zeros(n, dtype=np.int64),
         order=np.zeros(n, dtype=np.int64),

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.neighbours import build_pairs
+from sim.neighbours import SPREAD_WINDOW, build_pairs, spread_pairs
 
 
 def all_pairs_within(pos, cutoff):
@@ -35,3 +35,39 @@ def test_full_pair_list_is_reported():
     pos[:, 0] = np.arange(5) * 1e-3
     pi = np.zeros(3, dtype=np.int64)
     assert build_pairs(pos, 0.01, pi, pi.copy()) == -1
+
+
+def _hexagonal_monolayer(rows, spacing):
+    """Centres of a touching hexagonal monolayer (each inner sphere has 6 neighbours)."""
+    pts = [((c + 0.5 * (r % 2)) * spacing, r * spacing * np.sqrt(3) / 2, 0.0)
+           for r in range(rows) for c in range(rows)]
+    return np.array(pts)
+
+
+def _repeats_within(pi, pj, window):
+    """Positions p whose pair shares a sphere with one of the window − 1 pairs before it."""
+    bad = []
+    for p in range(len(pi)):
+        earlier = set(pi[max(p - window + 1, 0):p]) | set(pj[max(p - window + 1, 0):p])
+        if pi[p] in earlier or pj[p] in earlier:
+            bad.append(p)
+    return bad
+
+
+def test_spread_pairs_is_a_permutation_without_a_shared_sphere_nearby():
+    pos = _hexagonal_monolayer(12, 1.0)            # 144 spheres, 3 pairs each
+    cutoff = 1.2
+    pi = np.zeros(8 * len(pos), dtype=np.int64)
+    pj = np.zeros_like(pi)
+    count = build_pairs(pos, cutoff, pi, pj)
+    before = sorted(zip(pi[:count].tolist(), pj[:count].tolist()))
+    assert before == sorted(all_pairs_within(pos, cutoff))
+    window = SPREAD_WINDOW
+    # the cell search's order puts a sphere's pairs one after the other
+    assert len(_repeats_within(pi[:count], pj[:count], window)) > count // 2
+    spread_pairs(pi, pj, count, np.zeros((3, len(pi)), dtype=np.int64),
+                 np.zeros(len(pos), dtype=np.int64))
+    assert sorted(zip(pi[:count].tolist(), pj[:count].tolist())) == before
+    # all but the last few (when few pending pairs are left to choose from)
+    bad = _repeats_within(pi[:count], pj[:count], window)
+    assert all(p >= count - 2 * window for p in bad), bad
