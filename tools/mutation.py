@@ -121,6 +121,7 @@ HINTS = {
     "Verlet drift adds the acceleration twice": "verlet",
     "pair list rebuilt only after a whole skin": "pair_list",
     "cells half the cutoff wide": "cell_list or pair_list",
+    "spread pair list loses its last pair": "spread_pairs or pair_list",
     "pair slip mobility counts one sphere": "sticking or grazing",
     "rolling coefficient mu_r / 2r_p": "rolling_sphere",
     "tilt tips gravity the other way": "tilted",
@@ -240,6 +241,8 @@ MUTANTS = (
     m("cells half the cutoff wide", "neighbours",
       (N, "ncx = max(int((xmax - xmin) / cutoff), 1)", "ncx = max(int(2.0 * (xmax - xmin) / cutoff), 1)"),
       (N, "wx = max((xmax - xmin) / ncx, cutoff)", "wx = max((xmax - xmin) / ncx, 0.5 * cutoff)")),
+    m("spread pair list loses its last pair", "neighbours",
+      (N, "    for p in range(count):\n        chosen = head", "    for p in range(count - 1):\n        chosen = head")),
     # -- parameters derived from the scene (sim/simulate.py) ----------------------------------
     m("pair slip mobility counts one sphere", "parameters",
       (S, "k_pair = 2.0 * (1.0 / m + spin_part)", "k_pair = (1.0 / m + spin_part)")),
@@ -282,8 +285,7 @@ ALT = {
         (F, "rolling(vel[i, 0] - un * nx, vel[i, 1] - un * ny,", "rolling(vel[i, 0], vel[i, 1],"),
         (F, "vel[i, 2] - un * nz, fn, prm.roll", "vel[i, 2], fn, prm.roll")],
     "gravity 10 % weak": [(F, "bz += m * prm.gz", "bz += 0.9 * m * prm.gz")],
-    "roughness biased upward": [(F, "q = prm.roughness * rng_uniform(rng)",
-                                 "q = prm.roughness * (1.0 + rng_uniform(rng))")],
+    "roughness biased upward": [(F, "q = prm.roughness * u", "q = prm.roughness * (1.0 + u)")],
     "pair and wall impulse coefficients swapped": [
         (I, "            c = prm.impulse_pair\n", "            c = prm.impulse_wall\n"),
         (I, "        c = prm.impulse_wall\n        # The bottom", "        c = prm.impulse_pair\n        # The bottom")],
