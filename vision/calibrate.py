@@ -7,8 +7,10 @@ descent from floor to wall) and fits an ellipse to the rim points with
 scikit-image's ``EllipseModel`` inside ``ransac`` (a tracer or a dark speck at
 the wall only removes a few rays; a tilted camera sees the dish as an
 ellipse). The centre's and scale's uncertainty combines a jackknife over
-angular sectors of the rim with the change between two edge definitions
-(steepest descent, half-level), so that it covers the rim's systematic
+angular sectors of the rim, the change between two edge definitions
+(steepest descent, half-level) and a bound on the rim's bias from the light
+around it (a shadow along one side of the wall moves the rim there, which
+looks exactly like a centre shift), so that it covers the rim's systematic
 error as well as its scatter (``_fit_ellipse``). px/mm follows from the
 known dish radius R = 50 mm. Any of centre, radius or scale can be given
 by the user instead; ``Calibration.save`` / ``Calibration.load`` keep one
@@ -212,7 +214,30 @@ def _crossing(p, j, reach, level):
     return i + (p[i] - level) / max(p[i] - p[i + 1], 1e-9)
 
 
-def _rim_points(img: np.ndarray, n_rays: int = 180):
+@dataclasses.dataclass(frozen=True)
+class _Rim:
+    """Rim points, one per radial ray (arrays of length n).
+
+    ex, ey: steepest-descent points (px); hx, hy: (n, d) the same rays' points
+    under other edge definitions; floor, wall: the profile's level just inside
+    and just outside the rim, beyond its blur (grey); deep: the floor's level
+    10-20 % of the radius further in; blur: the edge's blur as a Gaussian sigma
+    (px); ux, uy: the ray's direction (unit).
+    """
+
+    ex: np.ndarray
+    ey: np.ndarray
+    hx: np.ndarray
+    hy: np.ndarray
+    floor: np.ndarray
+    wall: np.ndarray
+    deep: np.ndarray
+    blur: np.ndarray
+    ux: np.ndarray
+    uy: np.ndarray
+
+
+def _rim_points(img: np.ndarray, n_rays: int = 180) -> _Rim:
     """Sub-pixel points on the dish's inner rim, and a first centre and radius.
 
     The floor is the largest light region that does not touch the image
@@ -264,7 +289,7 @@ def _rim_points(img: np.ndarray, n_rays: int = 180):
     floor = np.median(prof[:, : len(rad) // 4], axis=1)
     wall = np.min(prof[:, len(rad) // 2:], axis=1)
     grad = -np.diff(prof, axis=1)  # positive where light -> dark outwards
-    ex, ey, hx, hy = [], [], [], []
+    ex, ey, hx, hy, fls, wls, deeps, blurs, ks = [], [], [], [], [], [], [], [], []
     for k in range(n_rays):
         if floor[k] - wall[k] < 10:
             continue
@@ -298,14 +323,13 @@ def _rim_points(img: np.ndarray, n_rays: int = 180):
         den = g0 - 2 * g1 + g2
         off = 0.5 * (g0 - g2) / den if den < 0 else 0.0
         rr = rad[0] + (j + 0.5 + off) * step
-        # the other edge definition: where the profile crosses half-way between the
-        # floor just inside the rim and the wall just outside it (beyond the blur)
         if j - reach < 0 or j + 1 + reach >= len(g):
             continue
         # the other edge definition: half-way between the floor just inside the rim and
         # the wall just outside it (beyond the blur); a ramp of the floor near the wall
         # (its shadow, occlusion) moves the two definitions differently
-        rh = [_crossing(prof[k], j, reach, 0.5 * (prof[k, j - reach] + prof[k, j + 1 + reach]))]
+        fl, wl = prof[k, j - reach], prof[k, j + 1 + reach]
+        rh = [_crossing(prof[k], j, reach, 0.5 * (fl + wl))]
         if not all(math.isfinite(x) for x in rh):
             continue
         rh = [rad[0] + x * step for x in rh]
@@ -313,36 +337,107 @@ def _rim_points(img: np.ndarray, n_rays: int = 180):
         ey.append(cy0 + rr * math.sin(phi[k]))
         hx.append([cx0 + x * math.cos(phi[k]) for x in rh])
         hy.append([cy0 + x * math.sin(phi[k]) for x in rh])
-    ex, ey, hx, hy = np.array(ex), np.array(ey), np.array(hx), np.array(hy)
+        fls.append(fl)
+        wls.append(wl)
+        deeps.append(floor[k])
+        # the edge's blur as a Gaussian sigma (px) from the gradient peak's width at half height
+        blurs.append((hi_ - lo_ + 1) * step / 2.3548)
+        ks.append(k)
     if len(ex) < 20:
         raise ValueError("no dish found: the dark ring's rim could not be traced")
-    return ex, ey, hx, hy
+    ks = np.array(ks)
+    return _Rim(np.array(ex), np.array(ey), np.array(hx), np.array(hy), np.array(fls),
+                np.array(wls), np.array(deeps), np.array(blurs), np.cos(phi[ks]),
+                np.sin(phi[ks]))
 
 
-def _fit_ellipse(ex, ey, hx=None, hy=None, seed: int = 0, n_sectors: int = 12):
+def _normal_distance(ellipse, x, y):
+    """Signed distance (px, > 0 outside) of points from an ellipse, to first order,
+    and the ellipse's outward unit normal there: (d, nx, ny)."""
+    xc, yc, a, q, th = ellipse
+    b = a * q
+    c, s = math.cos(th), math.sin(th)
+    xp = c * (x - xc) + s * (y - yc)
+    yp = -s * (x - xc) + c * (y - yc)
+    gx, gy = 2 * xp / a ** 2, 2 * yp / b ** 2  # gradient of (xp/a)^2 + (yp/b)^2
+    gn = np.hypot(gx, gy)
+    d = ((xp / a) ** 2 + (yp / b) ** 2 - 1) / gn
+    return d, (c * gx - s * gy) / gn, (s * gx + c * gy) / gn
+
+
+def _illumination_variance(ellipse, rim: _Rim) -> np.ndarray:
+    """Variance (px^2) of the centre (x, y) and the mean radius from the rim's bias
+    that follows the light around it (see ``_fit_ellipse``), shape (3,).
+
+    Model: ray k's rim is moved along the ray by b_k = beta_F S_F,k + beta_W S_W,k.
+    S_F = (F_k / C) (ln(F_k / D_k) - median) is the floor's light beside the rim F
+    (beyond the edge's blur) relative to the floor further in D, and S_W = (W_k / C)
+    (ln(W_k / D_k) - median) the wall's, both as a change of level in units of the
+    median contrast C = median(F - W). A smooth gain (vignetting, a lamp to one
+    side) scales F, W and D alike and moves no edge, so it leaves S at 0; a shadow
+    band along the wall or the wall's own shading does not. beta_F, beta_W (px per
+    unit) are unknown and independent, and bounded by the edge's blur sigma s: an
+    illumination ramp of height dF beside a Gaussian-blurred step moves its steepest
+    descent by at most 0.5-0.7 s dF / C at any ramp width (computed for dF / C =
+    0.1-0.5), a step-like change by up to about s dF / C. Each is taken as
+    rectangular on [-s, s]: standard deviation s / sqrt(3). The rim's b_k moves
+    the fitted ellipse by G beta, G the least-squares fit of S_k (u_k . n_k) (u the
+    ray, n the normal) by the ellipse's first-order changes (centre shift along n,
+    mean radius, the two second harmonics); the variance is s^2 / 3 sum_j G_ij^2.
+    S's mean is taken out first: a shift the same all round stays in the size,
+    whose spread between edge definitions covers it.
+    """
+    d, nx, ny = _normal_distance(ellipse, rim.ex, rim.ey)
+    psi = np.arctan2(ny, nx)
+    x = np.column_stack([nx, ny, np.ones_like(d), np.cos(2 * psi), np.sin(2 * psi)])
+    contrast = max(float(np.median(rim.floor - rim.wall)), 1e-9)
+    un = rim.ux * nx + rim.uy * ny
+    # light changes that a smooth gain (vignetting, a lamp to one side) would make
+    # scale the whole profile and move no edge: only the floor beside the rim
+    # relative to the floor further in, and the wall relative to that floor, count
+    deep = np.maximum(rim.deep, 1e-9)
+    near = np.log(np.maximum(rim.floor, 1e-9) / deep)
+    wall = np.log(np.maximum(rim.wall, 1e-9) / deep)
+    sv = np.column_stack([(near - np.median(near)) * rim.floor / contrast * un,
+                          (wall - np.median(wall)) * rim.wall / contrast * un])
+    sv = sv - sv.mean(axis=0)
+    g = np.linalg.lstsq(x, sv, rcond=None)[0][:3]  # (3, 2): (centre, radius) per unit beta
+    beta_sd = float(np.median(rim.blur)) / math.sqrt(3.0)
+    return beta_sd ** 2 * (g ** 2).sum(axis=1)
+
+
+def _fit_ellipse(rim: _Rim, seed: int = 0, n_sectors: int = 12):
     """Ellipse through the rim points: skimage ``EllipseModel`` inside ``ransac``
     (a tracer or a speck at the wall only removes a few rays), then refit on
     the inliers.
 
     The uncertainty is meant to hold for the error, not only the points'
-    scatter: the rim's error is systematic along it (the wall's shadow, its
-    shading and the floor's occlusion ramp move whole arcs), so
-    sigma^2 = jackknife variance over ``n_sectors`` angular sectors (each refit
-    leaves one sector out: an arc-wise error moves the refits as much as it
-    moves the fit) + the square of the change when the rim is defined by the
-    half-level crossing (``hx, hy``) instead of the steepest descent (how far
-    the profile's shape alone moves the ellipse; for the size, the change of
-    the mean radius sqrt(a b)). A shift of the rim that is the same all round,
-    or that varies as cos(azimuth), looks like a change of size or centre and
-    no fit's internal spread sees it: the definitions' spread is the part of
-    it this estimate covers.
+    scatter. sigma^2 is the sum of three terms:
+
+    - a jackknife over ``n_sectors`` angular sectors (each refit leaves one
+      sector out): an error confined to an arc (a speck, a sphere's shadow)
+      moves the refits as much as it moves the fit;
+    - the square of the change when the rim is defined by the half-level
+      crossing (``rim.hx, hy``) instead of the steepest descent: how far the
+      profile's shape alone moves the ellipse (for the size, the change of the
+      mean radius sqrt(a b); the major axis of a near-circle is the larger of two
+      noisy axes);
+    - the rim's bias that follows the light around the dish
+      (``_illumination_variance``). Structure in the light beside the rim that
+      the blur does not resolve (the wall's shadow band and its penumbra on one
+      side, the wall's shading) moves the edge of every definition alike, by up
+      to about the blur times the structure's height over the contrast. On a
+      corpus dish with an oblique light this moved the lit side's rim 0.05-0.15 px
+      inwards and the shadowed side's by ~0: mostly a cos(azimuth) pattern, which
+      any ellipse fit takes for a centre shift and no spread internal to the
+      data can see. The term bounds it from the measured light around the rim.
 
     Returns (cx, cy, a, q, theta, sigma_cx, sigma_cy, sigma_a) with a the
     semi-major axis, q = b / a and theta the major axis' angle.
     """
     from skimage.measure import EllipseModel, ransac
 
-    pts = np.column_stack([ex, ey])
+    pts = np.column_stack([rim.ex, rim.ey])
     model, inliers = ransac(pts, EllipseModel, min_samples=5, residual_threshold=0.6,
                             max_trials=200, rng=seed)
     if model is None or inliers is None or inliers.sum() < 20:
@@ -364,22 +459,23 @@ def _fit_ellipse(ex, ey, hx=None, hy=None, seed: int = 0, n_sectors: int = 12):
         raise ValueError("no dish found: the rim points do not lie on an ellipse")
     ang = np.arctan2(good[:, 1] - best[1], good[:, 0] - best[0])
     sector = np.floor((ang + math.pi) / (2 * math.pi) * n_sectors).astype(int) % n_sectors
+    spread = np.zeros(3)
+    for d in range(rim.hx.shape[1]):
+        other = fit(np.column_stack([rim.hx[:, d], rim.hy[:, d]])[inliers])
+        if other is not None:
+            # the size as the mean radius sqrt(a b): a rim moved inwards all round
+            # changes it, while the major axis of a near-circle is the larger of
+            # two noisy axes
+            d_size = math.sqrt(other[2] ** 2 * other[3]) - math.sqrt(best[2] ** 2 * best[3])
+            delta = np.array([other[0] - best[0], other[1] - best[1], d_size])
+            spread = np.maximum(spread, delta ** 2)
     jack = [fit(good[sector != k]) for k in range(n_sectors) if (sector == k).any()]
     jack = np.array([j[:3] for j in jack if j is not None])
     nj = len(jack)
     var = (nj - 1) / nj * ((jack - jack.mean(axis=0)) ** 2).sum(axis=0)
-    if hx is not None:
-        spread = np.zeros(3)
-        for d in range(hx.shape[1]):
-            other = fit(np.column_stack([hx[:, d], hy[:, d]])[inliers])
-            if other is not None:
-                # the size as the mean radius sqrt(a b): a rim moved inwards all round
-                # changes it, while the major axis of a near-circle is the larger of
-                # two noisy axes
-                d_size = math.sqrt(other[2] ** 2 * other[3]) - math.sqrt(best[2] ** 2 * best[3])
-                delta = np.array([other[0] - best[0], other[1] - best[1], d_size])
-                spread = np.maximum(spread, delta ** 2)
-        var = var + spread
+    sub = _Rim(*(getattr(rim, f.name)[inliers] for f in dataclasses.fields(_Rim)))
+    var = var + _illumination_variance(best, sub)
+    var = var + spread
     sx, sy, sa = np.sqrt(var)
     return best + (float(sx), float(sy), float(sa))
 
@@ -422,8 +518,7 @@ def calibrate(frames, dish_radius_mm: float = 50.0, center_px=None, px_per_mm=No
         if not stack:
             raise ValueError("calibrate got no frames")
         img = np.median(np.stack(stack), axis=0).astype(np.float32)
-    ex, ey, hx, hy = _rim_points(img)
-    cx, cy, r, q, theta, scx, scy, sr = _fit_ellipse(ex, ey, hx, hy)
+    cx, cy, r, q, theta, scx, scy, sr = _fit_ellipse(_rim_points(img))
     if q > 1 - 2e-3:
         q, theta = 1.0, 0.0  # a circle within the fit's resolution
     source = "ring"
