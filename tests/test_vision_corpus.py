@@ -2,8 +2,8 @@
 
 The corpus shares no drawing code with vision.camera: its truth is checked
 here against closed forms (the centre of an imaged circle, the dish's
-ellipse) and brute-force sampling, then the detectors and the ring
-calibration are measured on it. Bounds: measured values (in the comments)
+ellipse) and brute-force sampling, then the detectors are measured on it (the ring
+calibration: test_vision_calibrate.py). Bounds: measured values (in the comments)
 with a margin of about 1.5-2x.
 """
 
@@ -100,57 +100,6 @@ def test_detectors_on_the_independent_corpus(clips, detector, rms_max, max_max):
         # never a tracer in a frame without one; two black spheres are flagged
         assert np.isnan(est[clip.n_black == 0]).all()
         assert (status[clip.n_black == 2] == AMBIGUOUS).all()
-
-
-def test_ring_calibration_on_offcentre_and_tilted_dishes(clips):
-    # Measured: centre within 0.1 px, scale within 0.2 %, the tilted dish's
-    # axis ratio within 1e-3.
-    for clip in clips:
-        if clip.effect != "noise":
-            continue
-        true = C.true_calibration(clip.camera)
-        cal = vision.calibrate(list(clip.frames[:6]))
-        assert abs(cal.cx - true.cx) < 0.3 and abs(cal.cy - true.cy) < 0.3, clip.setup
-        assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=5e-3), clip.setup
-        assert cal.axis_ratio == pytest.approx(true.axis_ratio, abs=3e-3), clip.setup
-        assert 0 < cal.sigma_cx_px < 0.3 and 0 < cal.sigma_px_per_mm < 0.01
-        assert cal.frame_shape == clip.frames.shape[1:]
-        # the reported 1 sigma is of the size of the error (measured, 4 effects x 3
-        # setups: centre within 0.1-3.1 sigma, scale within 0.3-1.1 sigma; the
-        # bootstrap sigma of before: centre 0.8-6.8 sigma, scale 1.9-7.2 sigma)
-        assert abs(cal.cx - true.cx) < 4 * cal.sigma_cx_px + 0.01, clip.setup
-        assert abs(cal.cy - true.cy) < 4 * cal.sigma_cy_px + 0.01, clip.setup
-        assert abs(cal.px_per_mm - true.px_per_mm) < 2.5 * cal.sigma_px_per_mm, clip.setup
-
-
-def test_ring_calibration_of_a_defocused_dish():
-    # A defocus makes the edge of the wall's shadow on the floor as steep as
-    # the blurred rim: the rim must still be the descent that ends on the
-    # wall's level (before, on 8 frames: 3.8-4.3 px off with sigma 0.03-0.05 px; now
-    # 0.03 px, within 0.4 sigma).
-    for name in ("offcentre", "small"):
-        cam = C.SETUPS[name].with_(**C.EFFECTS["defocus"])
-        scenes = C.make_scenes(6, cam, seed=3)
-        frames = C.render(scenes, cam, seed=3, dust_specks=30)[0]
-        true = C.true_calibration(cam)
-        cal = vision.calibrate(list(frames))
-        err = math.hypot(cal.cx - true.cx, cal.cy - true.cy)
-        assert err < 0.3, name
-        assert err < 3 * math.hypot(cal.sigma_cx_px, cal.sigma_cy_px), name
-        assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=5e-3), name
-
-
-def test_ring_calibration_under_a_low_light():
-    # A light 40 degrees above the horizon casts an 18 px shadow band along the
-    # wall: the light region is short by that much there, and the rim must
-    # still be found beyond the band's edge (measured: 0.04 px; with profiles
-    # of +-10 % of the radius, 8.8 px off).
-    cam = C.SETUPS["offcentre"].with_(light_elevation_deg=40.0, **C.EFFECTS["noise"])
-    frames = C.render(C.make_scenes(6, cam, seed=3), cam, seed=3)[0]
-    true = C.true_calibration(cam)
-    cal = vision.calibrate(list(frames))
-    assert math.hypot(cal.cx - true.cx, cal.cy - true.cy) < 0.2
-    assert cal.px_per_mm == pytest.approx(true.px_per_mm, rel=2e-3)
 
 
 def test_held_out_setups_are_dishes_in_view():
