@@ -376,11 +376,12 @@ def _illumination_variance(ellipse, rim: _Rim) -> np.ndarray:
     median contrast C = median(F - W). A smooth gain (vignetting, a lamp to one
     side) scales F, W and D alike and moves no edge, so it leaves S at 0; a shadow
     band along the wall or the wall's own shading does not. beta_F, beta_W (px per
-    unit) are unknown and independent, and bounded by the edge's blur sigma s: an
-    illumination ramp of height dF beside a Gaussian-blurred step moves its steepest
-    descent by at most 0.5-0.7 s dF / C at any ramp width (computed for dF / C =
-    0.1-0.5), a step-like change by up to about s dF / C. Each is taken as
-    rectangular on [-s, s]: standard deviation s / sqrt(3). The rim's b_k moves
+    unit) are unknown and independent, and bounded by the edge's blur sigma s:
+    beside a Gaussian-blurred step, a linear ramp of height dF moves its steepest
+    descent by at most 0.5-0.7 s dF / C at its worst width (computed for dF / C =
+    0.1-0.5), a band darker by dF by at most 0.7-0.9 s dF / C (dF / C = 0.1-0.3;
+    a deeper band is an edge of its own). Each beta is taken as rectangular on
+    [-s, s]: standard deviation s / sqrt(3). The rim's b_k moves
     the fitted ellipse by G beta, G the least-squares fit of S_k (u_k . n_k) (u the
     ray, n the normal) by the ellipse's first-order changes (centre shift along n,
     mean radius, the two second harmonics); the variance is s^2 / 3 sum_j G_ij^2.
