@@ -28,8 +28,12 @@ from sim.laws import Laws
 from sim.workspace import D_CONTACTS, D_MAX_OVERLAP, D_MAX_OVERLAP_SPHERE
 
 
-#: Sphere indices are masked with this in the pair loops: a non-negative
-#: index needs no wraparound (2⁴⁰ spheres is beyond any scene).
+#: The pair loops mask their sphere indices with this (2⁴⁰ spheres is beyond
+#: any scene): an index known to be non-negative needs no negative-index
+#: wraparound, which numba otherwise computes for every array access
+#: (measured at N = 78: Verlet 4.29 → 4.20 µs/step, N = 1 and 10 unchanged;
+#: flat views of the (N, 3) arrays on top were no faster, and their reshape
+#: costs 0.06 µs a step at every N).
 INDEX_MASK = (1 << 40) - 1
 
 
@@ -212,22 +216,12 @@ def make_force_kernel(laws: Laws):
             d2max = diameter * diameter
             pair_i = ws.pair_i
             pair_j = ws.pair_j
-            # flat views, sphere indices masked to be provably non-negative:
-            # addresses base + 8 (3 i + c), no run-time row stride and no
-            # negative-index wraparound to compute
-            p = pos.reshape(pos.size)
-            v = vel.reshape(vel.size)
-            w = spin.reshape(spin.size)
-            f = force.reshape(force.size)
-            g = torque.reshape(torque.size)
             for k in range(ws.n_pairs[0]):
                 i = pair_i[k] & INDEX_MASK
                 j = pair_j[k] & INDEX_MASK
-                a = 3 * i
-                b = 3 * j
-                dx = p[a] - p[b]
-                dy = p[a + 1] - p[b + 1]
-                dz = p[a + 2] - p[b + 2]
+                dx = pos[i, 0] - pos[j, 0]
+                dy = pos[i, 1] - pos[j, 1]
+                dz = pos[i, 2] - pos[j, 2]
                 d2 = dx * dx + dy * dy + dz * dz
                 if d2 >= d2max or d2 == 0.0:
                     continue
@@ -242,11 +236,11 @@ def make_force_kernel(laws: Laws):
                 ny = dy * inv_dist
                 nz = dz * inv_dist
                 if SHEAR and SPIN:
-                    wx = w[a] + w[b]
-                    wy = w[a + 1] + w[b + 1]
-                    wz = w[a + 2] + w[b + 2]
+                    wx = spin[i, 0] + spin[j, 0]
+                    wy = spin[i, 1] + spin[j, 1]
+                    wz = spin[i, 2] + spin[j, 2]
                 fn, un, tx, ty, tz, qx, qy, qz = contact(
-                    v[a] - v[b], v[a + 1] - v[b + 1], v[a + 2] - v[b + 2],
+                    vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2],
                     wx, wy, wz, nx, ny, nz, overlap, prm.gamma_pair, prm)
                 fx = fn * nx
                 fy = fn * ny
@@ -256,18 +250,18 @@ def make_force_kernel(laws: Laws):
                     fy += ty
                     fz += tz
                     if SPIN:
-                        g[a] += qx
-                        g[a + 1] += qy
-                        g[a + 2] += qz
-                        g[b] += qx
-                        g[b + 1] += qy
-                        g[b + 2] += qz
-                f[a] += fx
-                f[a + 1] += fy
-                f[a + 2] += fz
-                f[b] -= fx
-                f[b + 1] -= fy
-                f[b + 2] -= fz
+                        torque[i, 0] += qx
+                        torque[i, 1] += qy
+                        torque[i, 2] += qz
+                        torque[j, 0] += qx
+                        torque[j, 1] += qy
+                        torque[j, 2] += qz
+                force[i, 0] += fx
+                force[i, 1] += fy
+                force[i, 2] += fz
+                force[j, 0] -= fx
+                force[j, 1] -= fy
+                force[j, 2] -= fz
                 if RECORD:
                     pair_ij[n_pair, 0] = i
                     pair_ij[n_pair, 1] = j

@@ -128,34 +128,29 @@ def make_impulse_pass(laws: Laws):
             ij = ws.contact_ij
             nf = ws.contact_nf
             c = prm.impulse_pair
-            # flat views, and sphere indices masked to be provably non-negative:
-            # the addresses are then base + 8 (3 i + c), with no run-time row
-            # stride and no negative-index wraparound to compute
-            v = vel.reshape(vel.size)
-            s = spin.reshape(spin.size)
             for k in range(counts[0]):
-                i = 3 * (ij[k, 0] & INDEX_MASK)
-                j = 3 * (ij[k, 1] & INDEX_MASK)
+                i = ij[k, 0] & INDEX_MASK
+                j = ij[k, 1] & INDEX_MASK
                 if SPIN:
-                    wx = s[i] + s[j]
-                    wy = s[i + 1] + s[j + 1]
-                    wz = s[i + 2] + s[j + 2]
+                    wx = spin[i, 0] + spin[j, 0]
+                    wy = spin[i, 1] + spin[j, 1]
+                    wz = spin[i, 2] + spin[j, 2]
                 jx, jy, jz, qx, qy, qz = contact_impulse(
-                    v[i] - v[j], v[i + 1] - v[j + 1], v[i + 2] - v[j + 2],
+                    vel[i, 0] - vel[j, 0], vel[i, 1] - vel[j, 1], vel[i, 2] - vel[j, 2],
                     wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2], abs(nf[k, 3]), c, prm)
-                v[i] += jx * inv_m
-                v[i + 1] += jy * inv_m
-                v[i + 2] += jz * inv_m
-                v[j] -= jx * inv_m
-                v[j + 1] -= jy * inv_m
-                v[j + 2] -= jz * inv_m
+                vel[i, 0] += jx * inv_m
+                vel[i, 1] += jy * inv_m
+                vel[i, 2] += jz * inv_m
+                vel[j, 0] -= jx * inv_m
+                vel[j, 1] -= jy * inv_m
+                vel[j, 2] -= jz * inv_m
                 if SPIN:
-                    s[i] += qx * inv_i
-                    s[i + 1] += qy * inv_i
-                    s[i + 2] += qz * inv_i
-                    s[j] += qx * inv_i
-                    s[j + 1] += qy * inv_i
-                    s[j + 2] += qz * inv_i
+                    spin[i, 0] += qx * inv_i
+                    spin[i, 1] += qy * inv_i
+                    spin[i, 2] += qz * inv_i
+                    spin[j, 0] += qx * inv_i
+                    spin[j, 1] += qy * inv_i
+                    spin[j, 2] += qz * inv_i
         c = prm.impulse_wall
         # The bottom contacts: each sphere has at most one and it touches no
         # other sphere, so they are independent of each other, and their

@@ -258,12 +258,6 @@ MUTANTS = (
 #: ``--check`` says whether every mutant still has a spelling in the tree (run it after an edit
 #: of the kernel).
 ALT = {
-    "velocity impulse on j wrong sign": [
-        (I, "v[j] -= jx * inv_m", "v[j] += jx * inv_m"), (I, "v[j + 1] -= jy * inv_m", "v[j + 1] += jy * inv_m"),
-        (I, "v[j + 2] -= jz * inv_m", "v[j + 2] += jz * inv_m")],
-    "spin impulse on j wrong sign": [
-        (I, "s[j] += qx * inv_i", "s[j] -= qx * inv_i"), (I, "s[j + 1] += qy * inv_i", "s[j + 1] -= qy * inv_i"),
-        (I, "s[j + 2] += qz * inv_i", "s[j + 2] -= qz * inv_i")],
     "bowl normal flipped": [(L, "return (-2.0 * b * x * inv, -2.0 * b * y * inv, inv,",
                              "return (2.0 * b * x * inv, 2.0 * b * y * inv, inv,")],
     "Hertz exponent 5/2": [(C, "* (youngs * overlap -", "* (youngs * overlap * overlap / 2.54e-5 -")],
@@ -272,9 +266,10 @@ ALT = {
                              (F, "qy = -r * (nz * tx - nx * tz)", "qy = r * (nz * tx - nx * tz)"),
                              (F, "qz = -r * (nx * ty - ny * tx)", "qz = r * (nx * ty - ny * tx)")],
     "pair torque on j wrong sign (force path)": [
-        (F, "g[b] += qx", "g[b] -= qx"), (F, "g[b + 1] += qy", "g[b + 1] -= qy"),
-        (F, "g[b + 2] += qz", "g[b + 2] -= qz")],
-    "pair force on j: z not reversed": [(F, "f[b + 2] -= fz", "f[b + 2] += fz")],
+        (F, "ws.torque[j, 0] += qx", "ws.torque[j, 0] -= qx"),
+        (F, "ws.torque[j, 1] += qy", "ws.torque[j, 1] -= qy"),
+        (F, "ws.torque[j, 2] += qz", "ws.torque[j, 2] -= qz")],
+    "pair force on j: z not reversed": [(F, "ws.force[j, 2] -= fz", "ws.force[j, 2] += fz")],
     "drive turns clockwise": [(F, "m * prm.drive_acc * math.sin(phase)", "-m * prm.drive_acc * math.sin(phase)")],
     "drive x amplitude halved": [(F, "m * prm.drive_acc * math.cos(phase)",
                                   "0.5 * m * prm.drive_acc * math.cos(phase)")],
@@ -300,8 +295,9 @@ ALT = {
         (L, "uy - un * ny + radius * (nz * wx - nx * wz)", "uy - un * ny - radius * (nz * wx - nx * wz)"),
         (L, "uz - un * nz + radius * (nx * wy - ny * wx)", "uz - un * nz - radius * (nx * wy - ny * wx)")],
     "impulse slip uses ω_i − ω_j": [
-        (I, "wx = s[i] + s[j]", "wx = s[i] - s[j]"), (I, "wy = s[i + 1] + s[j + 1]", "wy = s[i + 1] - s[j + 1]"),
-        (I, "wz = s[i + 2] + s[j + 2]", "wz = s[i + 2] - s[j + 2]")],
+        (I, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
+        (I, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
+        (I, "wz = spin[i, 2] + spin[j, 2]", "wz = spin[i, 2] - spin[j, 2]")],
     "rolling impulse may reverse the sphere": [(C, "scale = -min(cap, mass * speed) / speed",
                                                 "scale = -cap / speed")],
     "rolling impulse halved": [(I, "prm.rolling_cap * fn, prm.mass)", "0.5 * prm.rolling_cap * fn, prm.mass)")],
@@ -328,8 +324,9 @@ ALT = {
         (I, "vel[i, 0], vel[i, 1], vel[i, 2], wx, wy, wz, nf[k, 0], nf[k, 1], nf[k, 2],",
             "vel[i, 0], vel[i, 1], vel[i, 2], -wx, -wy, -wz, nf[k, 0], nf[k, 1], nf[k, 2],")],
     "pair slip uses ω_i − ω_j (force path)": [
-        (F, "wx = w[a] + w[b]", "wx = w[a] - w[b]"), (F, "wy = w[a + 1] + w[b + 1]", "wy = w[a + 1] - w[b + 1]"),
-        (F, "wz = w[a + 2] + w[b + 2]", "wz = w[a + 2] - w[b + 2]")],
+        (F, "wx = spin[i, 0] + spin[j, 0]", "wx = spin[i, 0] - spin[j, 0]"),
+        (F, "wy = spin[i, 1] + spin[j, 1]", "wy = spin[i, 1] - spin[j, 1]"),
+        (F, "wz = spin[i, 2] + spin[j, 2]", "wz = spin[i, 2] - spin[j, 2]")],
     "Gear predictor: wrong Pascal coefficient": [
         (G, "v = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 5.0 * z5", "v = z1 + 2.0 * z2 + 3.0 * z3 + 4.0 * z4 + 4.0 * z5")],
 }
