@@ -134,6 +134,7 @@ def make_force_kernel(laws: Laws):
     rolling = laws.rolling_force or _off_vector
     RECORD = laws.records_contacts
     SPIN = laws.spin
+    TORQUE = SHEAR and SPIN
     PAIRS = laws.pairs
     WALL = laws.wall
     BOTTOM = laws.bottom is not None
@@ -189,7 +190,8 @@ def make_force_kernel(laws: Laws):
         for i in range(n):
             for c in range(3):
                 force[i, c] = 0.0
-                torque[i, c] = 0.0
+                if TORQUE:   # else never written: zero since allocation
+                    torque[i, c] = 0.0
         bx = 0.0
         by = 0.0
         bz = 0.0

@@ -280,7 +280,12 @@ def make_advance(laws: Laws, integrator: str):
     compute_forces = make_force_kernel(laws)
     IMPULSES = laws.records_contacts
     apply_impulses = make_impulse_pass(laws) if IMPULSES else _no_impulses
-    SPIN = laws.spin
+    # Torques come only from a shear force (a rolling force acts at the
+    # centre): with friction as impulses they are identically zero, so the
+    # integrator's spin equation is the identity (ω += 0) and is left out;
+    # the spins change only by the impulses. The states are bit-identical
+    # either way (every skipped update adds an exact +0.0).
+    TORQUE = laws.spin and laws.shear_force is not None
     PAIRS = laws.pairs
     SOURCE = KERNEL_SOURCE_DIGEST
 
@@ -311,7 +316,7 @@ def make_advance(laws: Laws, integrator: str):
                 for j in range(m):
                     vf[j] += half * af[j]
                     pf[j] += dt * vf[j]
-                if SPIN:
+                if TORQUE:
                     for j in range(m):
                         sf[j] += half * bf[j]
                 t += dt
@@ -321,7 +326,7 @@ def make_advance(laws: Laws, integrator: str):
                 for j in range(m):
                     af[j] = ff[j] * inv_m
                     vf[j] += half * af[j]
-                if SPIN:
+                if TORQUE:
                     for j in range(m):
                         bf[j] = tf[j] * inv_i
                         sf[j] += half * bf[j]
@@ -358,14 +363,14 @@ def make_advance(laws: Laws, integrator: str):
         tf = ws.torque.reshape(m)
         for step in range(n_steps):
             _gear_predict(xf, m, vf, inv_dt, True)
-            if SPIN:
+            if TORQUE:
                 _gear_predict(wf, m, vf, inv_dt, False)
             t += dt
             if PAIRS and not _refresh_pairs(pos, prm, ws, step):
                 return t
             compute_forces(pos, vel, spin, t, prm.forces, ws)
             _gear_correct(xf, ff, acc_scale, 2, m, C0, C1, C2, C3, C4, C5, vf, inv_dt, True)
-            if SPIN:
+            if TORQUE:
                 _gear_correct(wf, tf, alpha_scale, 1, m, D0, D1, D2, D3, D4, D5, vf, inv_dt,
                               False)
             if IMPULSES:
