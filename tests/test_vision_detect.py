@@ -196,3 +196,87 @@ def test_outline_fit_reaches_the_weighted_least_squares_bound():
     # give equal / bound = 5.6
     assert var < 1.5 * bound
     assert var < equal / 3
+
+
+def _imaged_equator_form(cam, x_mm, y_mm):
+    """Exact shape matrix A, (p - c)^T A (p - c) = 1, and centre c (px) of the image of a
+    sphere's equator (the corpus' homography at height r): the independent truth."""
+    from vision import corpus as C
+
+    h = C.homography(cam, cam.sphere_radius_mm)
+    hinv = np.linalg.inv(h)
+    r = cam.sphere_radius_mm
+    conic = np.array([[1.0, 0, -x_mm], [0, 1.0, -y_mm],
+                      [-x_mm, -y_mm, x_mm * x_mm + y_mm * y_mm - r * r]])
+    ci = hinv.T @ conic @ hinv
+    centre = np.linalg.solve(ci[:2, :2], -ci[:2, 2])
+    k = centre @ ci[:2, :2] @ centre - ci[2, 2]
+    return ci[:2, :2] / k, centre
+
+
+def _radial_gap(form_a, form_b):
+    """Largest radial distance (px) between two centred ellipses of equal area."""
+    th = np.linspace(0.0, 2 * np.pi, 360, endpoint=False)
+    u = np.stack([np.cos(th), np.sin(th)])
+    ra = 1 / np.sqrt(np.einsum("in,ij,jn->n", u, form_a, u))
+    rb = 1 / np.sqrt(np.einsum("in,ij,jn->n", u, form_b, u))
+    rb *= np.exp(np.mean(np.log(ra)) - np.mean(np.log(rb)))
+    return float(np.abs(ra - rb).max())
+
+
+def test_local_form_is_the_imaged_equators_shape_under_a_tilted_camera():
+    """Given the floor's vanishing line, ``local_form`` gives the tracer's outline shape
+    where it is, as the exact image of its equator (the corpus' homography at z = r); the
+    rim's shape (the calibration's, used without it) is measurably off at the wall."""
+    from vision import corpus as C
+    from vision.detectors.common import local_form, rectified_metric, tracer_form
+
+    cam = C.SETUPS["large-tilted"]
+    cal = C.true_calibration(cam)
+    vl = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    persp = rectified_metric(cal, vl)
+    n11, n12, n22 = tracer_form(cal)
+    rim = np.array([[n11, n12], [n12, n22]])
+    rho = cam.dish_radius_mm - cam.sphere_radius_mm
+    worst_local = worst_rim = 0.0
+    for phi in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+        exact, c = _imaged_equator_form(cam, rho * np.cos(phi), rho * np.sin(phi))
+        f11, f12, f22 = local_form(c[0], c[1], *persp, n11 * n22 - n12 * n12)
+        worst_local = max(worst_local, _radial_gap(exact, np.array([[f11, f12], [f12, f22]])))
+        worst_rim = max(worst_rim, _radial_gap(exact, rim))
+    # measured: local 5e-6 px (the Jacobian's second order), rim 0.078 px (15.6 px radius)
+    assert worst_local < 0.005
+    assert worst_rim > 0.05
+
+
+def test_vanishing_line_takes_the_perspective_error_out_at_the_wall():
+    """Tracer pressed against the wall of a tilted camera's dish (the corpus, clean): with
+    the floor's vanishing line the outline's local shape is used and the error against
+    the corpus' exact truth drops (measured on these 6 frames, seeds 3 / 4 / 5: 0.066 ->
+    0.010, 0.069 -> 0.009, 0.064 -> 0.008 px RMS)."""
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved
+
+    cam = C.SETUPS["large-tilted"]
+    scenes = C.make_scenes(6, cam, cases=("wall",), seed=3)
+    frames, truth, _ = C.render(scenes, cam, seed=3)
+    cal = C.true_calibration(cam)
+    vl = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    plain = np.array([detect_improved(f, cal) for f in frames]) - truth
+    local = np.array([detect_improved(f, cal, vanishing_line=vl) for f in frames]) - truth
+    rms_plain = float(np.sqrt(np.mean((plain ** 2).sum(1))))
+    rms_local = float(np.sqrt(np.mean((local ** 2).sum(1))))
+    assert rms_local < 0.03
+    assert rms_local < 0.6 * rms_plain
+
+
+@pytest.mark.parametrize("line", [(1.0, 2.0, 0.0), (np.nan, 0.0, 1.0), (0.0, 1.0, -100.0)])
+def test_vanishing_line_that_is_not_one_is_refused(line):
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved
+
+    cam = C.SETUPS["large-tilted"]
+    cal = C.true_calibration(cam)
+    frame = np.full((cam.height, cam.width), 200, np.uint8)
+    with pytest.raises(ValueError, match="vanishing_line"):
+        detect_improved(frame, cal, vanishing_line=line)

@@ -174,3 +174,72 @@ def floor_level(frame, mask) -> float:
 
     hist = cv2.calcHist([frame], [0], mask, [256], [0, 256]).ravel()
     return float(np.searchsorted(np.cumsum(hist), hist.sum() / 2))
+
+
+def rectified_metric(cal, vanishing_line):
+    """(l1, l2, l3, s11, s12, s22): what fixes the shape of an imaged circle anywhere.
+
+    A circle on the floor (or on any plane parallel to it: a sphere's
+    equator) is imaged through the plane's homography. Its image conic, near
+    image point p, is p's neighbourhood of the metric dq^T S dq with q =
+    (u, v) / (l . (u, v, 1)) (the map that sends the plane's vanishing line l
+    to infinity; what is left of the homography is affine) and S the 2 x 2
+    part of the rim's conic in q (the rim is a circle: S is its metric).
+    The rim's ellipse alone does not fix l (a tilt and a focal length trade
+    off); given l, every tracer's outline shape is known (``local_form``).
+
+    Parameters
+    ----------
+    cal : Calibration (the rim's ellipse, px)
+    vanishing_line : (3,) the floor's vanishing line l (l . (u, v, 1) = 0 on it, px)
+    """
+    l = np.asarray(vanishing_line, float).reshape(3)
+    if not np.isfinite(l).all() or abs(l[2]) == 0.0:
+        raise ValueError(f"vanishing_line = {vanishing_line!r}; allowed: three finite numbers "
+                         "(a, b, c) with c != 0 (the line a u + b v + c = 0 misses the image "
+                         "origin)")
+    l = l / l[2]
+    q11, q12, q22 = _form(cal, cal.dish_radius_px, cal.dish_radius_px * cal.axis_ratio)
+    q = np.array([[q11, q12], [q12, q22]])
+    c = np.array([cal.cx, cal.cy])
+    conic = np.zeros((3, 3))
+    conic[:2, :2] = q
+    conic[:2, 2] = conic[2, :2] = -q @ c
+    conic[2, 2] = c @ q @ c - 1.0
+    if abs(l @ np.array([cal.cx, cal.cy, 1.0])) <= 0.0:
+        raise ValueError("vanishing_line passes through the dish's centre; allowed: a line "
+                         "outside the dish's image")
+    p = np.eye(3)
+    p[2] = l
+    pinv = np.linalg.inv(p)
+    cq = pinv.T @ conic @ pinv
+    s = cq[:2, :2]
+    s = s / math.sqrt(abs(np.linalg.det(s)))
+    if np.linalg.eigvalsh(s).min() <= 0.0:
+        raise ValueError("vanishing_line crosses the rim's ellipse; allowed: a line outside "
+                         "the dish's image")
+    return float(l[0]), float(l[1]), float(l[2]), float(s[0, 0]), float(s[0, 1]), float(s[1, 1])
+
+
+@njit(cache=True)
+def local_form(x, y, l1, l2, l3, s11, s12, s22, det_n):
+    """(n11, n12, n22): the imaged circle's shape at image point (x, y), scaled to
+    the determinant ``det_n`` (the calibration's tracer form): J^T S J, J the
+    Jacobian of q = (u, v) / (l . (u, v, 1)) (``rectified_metric``)."""
+    w = l1 * x + l2 * y + l3
+    iw2 = 1.0 / (w * w)
+    j11 = (w - x * l1) * iw2
+    j12 = -x * l2 * iw2
+    j21 = -y * l1 * iw2
+    j22 = (w - y * l2) * iw2
+    # S J
+    a11 = s11 * j11 + s12 * j21
+    a12 = s11 * j12 + s12 * j22
+    a21 = s12 * j11 + s22 * j21
+    a22 = s12 * j12 + s22 * j22
+    n11 = j11 * a11 + j21 * a21
+    n12 = j11 * a12 + j21 * a22
+    n22 = j12 * a12 + j22 * a22
+    d = n11 * n22 - n12 * n12
+    k = math.sqrt(det_n / d) if d > 0.0 else 1.0
+    return n11 * k, n12 * k, n22 * k

@@ -32,13 +32,15 @@ short lines through the tracer, about 1,000 px), all of them used:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numba import njit
 
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
-                     interior, covering_lattice, median_u8, px, tracer_form)
+                     interior, covering_lattice, local_form, median_u8, px, rectified_metric,
+                     tracer_form)
 
 __all__ = ["detect_improved", "improved_status"]
 
@@ -525,7 +527,7 @@ def _variance_weights(pts, n, keep, cxf, cyf, rho, n11, n12, n22, r, wts):
 
 @njit(cache=True)
 def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-            n_lines, span, reject_px, wall_px):
+            n_lines, span, reject_px, wall_px, persp):
     """Sub-pixel centre from the outline's edge points about (x0, y0); (x, y, ok).
 
     Twice: edge points on rows and columns through the current centre, then
@@ -535,7 +537,12 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
     """
     pts = np.empty((_MAX_POINTS, 3))
     keep = np.empty(_MAX_POINTS, np.bool_)
+    det_n = n11 * n22 - n12 * n12
     for it in range(2):
+        if persp[2] != 0.0:
+            # the outline's shape where the tracer is (a tilted camera's perspective)
+            n11, n12, n22 = local_form(x0, y0, persp[0], persp[1], persp[2], persp[3],
+                                       persp[4], persp[5], det_n)
         n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
                          n_lines, span, wall_px, pts)
         if n < 6:
@@ -554,7 +561,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
 
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
-                     threshold_in, m, n_lines, span, reject_px, wall_px):
+                     threshold_in, m, n_lines, span, reject_px, wall_px, persp):
     bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
@@ -600,7 +607,7 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     n_ok = 0
     for c in range(nc):
         x, y, ok = _refine(frame, cand[c, 0], cand[c, 1], cx, cy, m11, m12, m22, n11, n12, n22,
-                           r, threshold, m, n_lines, span, reject_px, wall_px)
+                           r, threshold, m, n_lines, span, reject_px, wall_px, persp)
         if not ok:
             continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
@@ -633,11 +640,21 @@ def _add_candidate(cand, nc, x, y, score, diam):
     return nc
 
 
+_NO_PERSPECTIVE = np.zeros(6)
+
+
+@functools.lru_cache(maxsize=16)
+def _perspective(calibration, vanishing_line):
+    return np.array(rectified_metric(calibration, vanishing_line))
+
+
 def improved_status(frame, calibration, threshold: float | None = None, edge_halfwidth: int = 2,
                     n_lines: int = 29, span: float = 0.75, margin_px: float = 1.0,
-                    reject_px: float = 0.15, wall_px: float = 0.0):
+                    reject_px: float = 0.15, wall_px: float = 0.0, vanishing_line=None):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
+    persp = (_NO_PERSPECTIVE if vanishing_line is None
+             else _perspective(calibration, tuple(float(v) for v in np.ravel(vanishing_line))))
     rows, cols = covering_lattice(calibration)
     cx, cy, m11, m12, m22 = interior(calibration, margin_px)
     n11, n12, n22 = tracer_form(calibration)
@@ -645,13 +662,13 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
     return _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                             -1.0 if threshold is None else float(threshold),
                             int(edge_halfwidth), int(n_lines), float(span),
-                            float(reject_px), float(wall_px))
+                            float(reject_px), float(wall_px), persp)
 
 
 def detect_improved(frame: np.ndarray, calibration, threshold: float | None = None,
                     edge_halfwidth: int = 2, n_lines: int = 29, span: float = 0.75,
                     margin_px: float = 1.0, reject_px: float = 0.15,
-                    wall_px: float = 0.0) -> tuple[float, float]:
+                    wall_px: float = 0.0, vanishing_line=None) -> tuple[float, float]:
     """Sub-pixel outline-fit detector (see the module docstring).
 
     Parameters
@@ -675,11 +692,19 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     wall_px : float
         A chord end whose edge window comes this close to the interior limit
         is not used (the wall's shadow on the floor).
+    vanishing_line : (3,) or None
+        The floor's vanishing line (a, b, c), a u + b v + c = 0 px, of a
+        tilted camera: the tracer's outline is then fitted with the shape an
+        imaged circle has where the tracer is (``common.rectified_metric``)
+        instead of the rim's. None: the rim's shape everywhere (exact for a
+        camera looking straight down). The rim's ellipse alone does not fix
+        it; on the corpus' tilted setup the rim's shape is up to 0.078 px off
+        the outline at the wall.
 
     Returns
     -------
     (x, y) px, or (NaN, NaN) when there is no tracer or two candidates.
     """
     x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_lines, span,
-                              margin_px, reject_px, wall_px)
+                              margin_px, reject_px, wall_px, vanishing_line)
     return x, y
