@@ -280,3 +280,39 @@ def test_vanishing_line_that_is_not_one_is_refused(line):
     frame = np.full((cam.height, cam.width), 200, np.uint8)
     with pytest.raises(ValueError, match="vanishing_line"):
         detect_improved(frame, cal, vanishing_line=line)
+
+
+def test_vanishing_line_estimated_from_the_outlines_of_a_tilted_camera():
+    """The floor's vanishing line from how the tracer's outline shape changes over 36
+    frames (the corpus' tilted setup with noise) is the exact one (the corpus'
+    homography) within 25 % (measured 6-7 %, seeds 3-5), and tracking the wall frames
+    with it removes most of the perspective error (exact truth; measured 0.074 -> 0.014
+    px RMS)."""
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved, estimate_vanishing_line
+
+    cam = C.SETUPS["large-tilted"].with_(**C.EFFECTS["noise"])
+    cal = C.true_calibration(cam)
+    exact = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    exact = exact / exact[2]
+    scenes = C.make_scenes(36, cam, cases=("free", "dust", "touching"), seed=4)
+    frames, _, _ = C.render(scenes, cam, seed=4)
+    line = estimate_vanishing_line(list(frames), cal)
+    assert line is not None
+    assert np.hypot(*(line[:2] - exact[:2])) < 0.25 * np.hypot(*exact[:2])
+    wall = C.make_scenes(6, cam, cases=("wall",), seed=6)
+    wall_frames, truth, _ = C.render(wall, cam, seed=6)
+    plain = np.array([detect_improved(f, cal) for f in wall_frames]) - truth
+    local = np.array([detect_improved(f, cal, vanishing_line=line) for f in wall_frames]) - truth
+    assert np.sqrt(np.mean((local ** 2).sum(1))) < 0.7 * np.sqrt(np.mean((plain ** 2).sum(1)))
+
+
+def test_vanishing_line_needs_whole_outlines():
+    """No frame with a whole outline in view (a dish with no tracer): no estimate."""
+    from vision import corpus as C
+    from vision.detectors.improved import estimate_vanishing_line
+
+    cam = C.SETUPS["large-tilted"]
+    scenes = C.make_scenes(3, cam, cases=("missing",), seed=1)
+    frames, _, _ = C.render(scenes, cam, seed=1)
+    assert estimate_vanishing_line(list(frames), C.true_calibration(cam)) is None

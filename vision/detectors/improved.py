@@ -708,3 +708,109 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_lines, span,
                               margin_px, reject_px, wall_px, vanishing_line)
     return x, y
+
+
+def _outline_shape(pts, x0, y0, n0, r, reject_px=0.15):
+    """(x, y, e1, e2) of the ellipse (p - c)^T (N0 + E) (p - c) = rho^2 through edge
+    points, E = (e1 [[1, 0], [0, -1]] + e2 [[0, 1], [1, 0]]) / r^2, all five free
+    (Gauss-Newton, points beyond max(3 sigma, reject_px) left out); None if it fails."""
+    p = np.asarray(pts[:, :2], float)
+    c = np.array([x0, y0], float)
+    rho, e1, e2 = 1.0, 0.0, 0.0
+    keep = np.ones(len(p), bool)
+    for it in range(12):
+        nf = n0 + np.array([[e1, e2], [e2, -e1]]) / (r * r)
+        d = p[keep] - c
+        g = d @ nf
+        q = np.einsum("ij,ij->i", d, g)
+        if (q <= 0).any() or keep.sum() < 12:
+            return None
+        sq = np.sqrt(q)
+        jac = np.column_stack([-g[:, 0] / sq, -g[:, 1] / sq, -np.ones_like(sq),
+                               0.5 * (d[:, 0] ** 2 - d[:, 1] ** 2) / (r * r * sq),
+                               d[:, 0] * d[:, 1] / (r * r * sq)])
+        step = np.linalg.lstsq(jac, -(sq - rho), rcond=None)[0]
+        c = c + step[:2]
+        rho += step[2]
+        e1 += step[3]
+        e2 += step[4]
+        if it >= 3:
+            nf = n0 + np.array([[e1, e2], [e2, -e1]]) / (r * r)
+            d = p - c
+            res = np.abs(np.sqrt(np.clip(np.einsum("ij,jk,ik->i", d, nf, d), 0, None)) - rho) * r
+            tol = max(3.0 * 1.4826 * np.median(res[keep]), reject_px)
+            keep = res <= tol
+    return float(c[0]), float(c[1]), float(e1), float(e2)
+
+
+def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
+    """(K, 4) array of (x, y, e1, e2): the tracer's outline shape in the frames where it
+    is found with its whole outline in view (edge points in every 30 degree sector),
+    relative to the calibration's (``_outline_shape``); the data of
+    ``estimate_vanishing_line``."""
+    rows, cols = covering_lattice(calibration)
+    cx, cy, m11, m12, m22 = interior(calibration, 1.0)
+    n11, n12, n22 = tracer_form(calibration)
+    n0 = np.array([[n11, n12], [n12, n22]])
+    r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
+    out = []
+    pts = np.empty((_MAX_POINTS, 3))
+    for frame in frames:
+        check_frame(frame)
+        x, y, status = improved_status(frame, calibration)
+        if status != FOUND:
+            continue
+        bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
+        n = _edge_points(frame, x, y, cx, cy, m11, m12, m22, n11, n12, n22, r, 0.5 * bg, 2,
+                         n_lines, span, 0.0, pts)
+        ang = np.arctan2(pts[:n, 1] - y, pts[:n, 0] - x)
+        sectors = np.bincount(((ang + np.pi) / (np.pi / 6)).astype(int) % 12, minlength=12)
+        if n < 24 or sectors.min() < 2:
+            continue
+        shape = _outline_shape(pts[:n], x, y, n0, r)
+        if shape is not None:
+            out.append(shape)
+    return np.array(out).reshape(-1, 4)
+
+
+def estimate_vanishing_line(frames, calibration):
+    """The floor's vanishing line (a, b, c) from how the tracer's outline shape
+    changes across the image (``outline_shapes``): the line for which
+    ``common.local_form`` predicts the measured ellipticities, up to a constant
+    ellipticity common to all frames (a shadow's or the light's, not the
+    camera's). None when fewer than 8 frames show a whole outline.
+    """
+    from scipy.optimize import least_squares
+
+    data = outline_shapes(frames, calibration)
+    if len(data) < 8:
+        return None
+    n11, n12, n22 = tracer_form(calibration)
+    r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
+    det0 = n11 * n22 - n12 * n12
+    scale = 1.0 / max(calibration.frame_shape or (1000,))
+
+    def resid(par):
+        l1, l2, c1, c2 = par
+        l = (l1 * scale, l2 * scale, 1.0)
+        try:
+            metric = rectified_metric(calibration, l)
+        except ValueError:
+            return np.full(2 * len(data), 1e3)
+        out = []
+        for x, y, e1, e2 in data:
+            f11, f12, f22 = local_form(x, y, *metric, det0)
+            out.append(e1 - (0.5 * r * r * ((f11 - n11) - (f22 - n22)) + c1))
+            out.append(e2 - (r * r * (f12 - n12) + c2))
+        return np.array(out)
+
+    fit = least_squares(resid, np.zeros(4), method="lm")
+    # frames whose shape is off the model by more than 3 sigma (a touching sphere that
+    # bent the fit) are left out, once
+    res = resid(fit.x).reshape(-1, 2)
+    dist = np.hypot(res[:, 0], res[:, 1])
+    good = dist <= 3.0 * 1.4826 * np.median(dist) + 1e-12
+    if good.sum() >= 8 and not good.all():
+        data = data[good]
+        fit = least_squares(resid, fit.x, method="lm")
+    return np.array([fit.x[0] * scale, fit.x[1] * scale, 1.0])
