@@ -46,6 +46,7 @@ __all__ = ["detect_improved", "improved_status"]
 
 _MAX_RUNS = 64
 _MAX_CANDIDATES = 8
+_CHI2_2DOF_99 = 9.21  # the 99 % quantile of chi^2 with 2 degrees of freedom
 
 
 @njit(cache=True)
@@ -653,6 +654,9 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
                     reject_px: float = 0.15, wall_px: float = 0.0, vanishing_line=None):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
+    if vanishing_line is None:
+        # a calibration that has found the floor's vanishing line carries it
+        vanishing_line = getattr(calibration, "vanishing_line", None)
     persp = (_NO_PERSPECTIVE if vanishing_line is None
              else _perspective(calibration, tuple(float(v) for v in np.ravel(vanishing_line))))
     rows, cols = covering_lattice(calibration)
@@ -694,10 +698,11 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
         is not used (the wall's shadow on the floor).
     vanishing_line : (3,) or None
         The floor's vanishing line (a, b, c), a u + b v + c = 0 px, of a
-        tilted camera: the tracer's outline is then fitted with the shape an
-        imaged circle has where the tracer is (``common.rectified_metric``)
-        instead of the rim's. None: the rim's shape everywhere (exact for a
-        camera looking straight down). The rim's ellipse alone does not fix
+        tilted camera (``estimate_vanishing_line``): the tracer's outline is
+        then fitted with the shape an imaged circle has where the tracer is
+        (``common.rectified_metric``) instead of the rim's. None: the
+        calibration's ``vanishing_line`` attribute if it has one, else the
+        rim's shape everywhere (exact for a camera looking straight down). The rim's ellipse alone does not fix
         it; on the corpus' tilted setup the rim's shape is up to 0.078 px off
         the outline at the wall.
 
@@ -778,7 +783,9 @@ def estimate_vanishing_line(frames, calibration):
     changes across the image (``outline_shapes``): the line for which
     ``common.local_form`` predicts the measured ellipticities, up to a constant
     ellipticity common to all frames (a shadow's or the light's, not the
-    camera's). None when fewer than 8 frames show a whole outline.
+    camera's). (0, 0, 1), a camera that looks straight down, when the line found is
+    not significant (chi^2 with 2 degrees of freedom below its 99 % quantile); None
+    when fewer than 8 frames show a whole outline.
     """
     from scipy.optimize import least_squares
 
@@ -813,4 +820,17 @@ def estimate_vanishing_line(frames, calibration):
     if good.sum() >= 8 and not good.all():
         data = data[good]
         fit = least_squares(resid, fit.x, method="lm")
+    # A camera that looks straight down (l = (0, 0, 1)) unless the data rule it out: the
+    # line's covariance from the fit's residuals, a chi^2 test with 2 degrees of freedom
+    # at 99 %; an insignificant line would only add its noise to every outline's shape.
+    jac = fit.jac
+    dof = max(jac.shape[0] - jac.shape[1], 1)
+    s2 = float(fit.fun @ fit.fun) / dof
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)[:2, :2]
+        chi2 = float(fit.x[:2] @ np.linalg.solve(cov, fit.x[:2]))
+    except np.linalg.LinAlgError:
+        chi2 = 0.0
+    if not chi2 > _CHI2_2DOF_99:
+        return np.array([0.0, 0.0, 1.0])
     return np.array([fit.x[0] * scale, fit.x[1] * scale, 1.0])
