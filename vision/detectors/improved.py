@@ -24,7 +24,11 @@ short lines through the tracer, about 1,000 px), all of them used:
    each point's error variance, s0 + noise^2 var / contrast^2, both terms
    from the residuals (``_variance_weights``: a blurred or low-contrast edge
    counts less where noise dominates). Twice, about the new centre. Against
-   the wall the arc that is left fixes the centre.
+   the wall the arc that is left fixes the centre. A tilted camera images
+   the tracer's equator with a shape that changes across the image (not the
+   rim's): given the floor's vanishing line (``estimate_vanishing_line``, from
+   how the outline's shape changes over frames; or the calibration's) the
+   outline is fitted with its local shape (``common.local_form``).
 3. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
@@ -42,7 +46,7 @@ from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, hal
                      interior, covering_lattice, local_form, median_u8, px, rectified_metric,
                      tracer_form)
 
-__all__ = ["detect_improved", "improved_status"]
+__all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "outline_shapes"]
 
 _MAX_RUNS = 64
 _MAX_CANDIDATES = 8
@@ -702,9 +706,9 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
         then fitted with the shape an imaged circle has where the tracer is
         (``common.rectified_metric``) instead of the rim's. None: the
         calibration's ``vanishing_line`` attribute if it has one, else the
-        rim's shape everywhere (exact for a camera looking straight down). The rim's ellipse alone does not fix
-        it; on the corpus' tilted setup the rim's shape is up to 0.078 px off
-        the outline at the wall.
+        rim's shape everywhere (exact for a camera looking straight down).
+        The rim's ellipse alone does not fix the line; on the corpus' tilted
+        setup the rim's shape is up to 0.078 px off the outline at the wall.
 
     Returns
     -------
