@@ -236,18 +236,6 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
         x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark))
         if x != x:
             return NAN, False, 0.0
-        # m + 1 is clean wherever the crossing lies; the nearest pixel at least 2 sigma
-        # beyond this crossing is as clean, up to 1.5 px nearer
-        sig = math.sqrt(max(var / (2.0 * math.pi) - 1.0 / 12.0, 0.0))
-        for it in range(2):
-            k = max(1, min(int(math.ceil(sgn * (x - a) + 2.0 * sig)), m + 1))
-            bgk = float(px(frame, axis, fixed, a + sgn * k))
-            if bgk - dark < 10.0:
-                break
-            xn = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bgk + dark))
-            if xn != xn:
-                break
-            x = xn
         return x, True, wgt
     inv = 1.0 / (bg - dark)
     cov = 0.0
