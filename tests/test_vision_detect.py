@@ -285,8 +285,8 @@ def test_vanishing_line_that_is_not_one_is_refused(line):
 def test_vanishing_line_estimated_from_the_outlines_of_a_tilted_camera():
     """The floor's vanishing line from how the tracer's outline shape changes over 36
     frames (the corpus' tilted setup with noise) is the exact one (the corpus'
-    homography) within 25 % (measured 6-7 %, seeds 3-5), and tracking the wall frames
-    with it removes most of the perspective error (exact truth; measured 0.074 -> 0.014
+    homography) within 25 % (measured 4-7 %, seeds 3-5), and tracking the wall frames
+    with it removes most of the perspective error (exact truth; measured 0.074 -> 0.013
     px RMS)."""
     from vision import corpus as C
     from vision.detectors.improved import detect_improved, estimate_vanishing_line
@@ -321,7 +321,7 @@ def test_vanishing_line_needs_whole_outlines():
 def test_vanishing_line_of_a_camera_looking_straight_down_is_the_line_at_infinity():
     """An untilted camera (the corpus' off-centre setup, noise): the line found is not
     significant and the estimate is (0, 0, 1), the rim's shape everywhere (measured:
-    seeds 3 and 4 give (0, 0, 1); seed 5 a false line of |(a, b)| = 3.5e-5 / px, half
+    seeds 3 and 4 give (0, 0, 1); seed 5 a false line of |(a, b)| = 2.5e-5 / px, 0.4 of
     the tilted setup's 6.6e-5, the chi^2 test's residuals not being independent)."""
     from vision import corpus as C
     from vision.detectors.improved import estimate_vanishing_line

@@ -720,9 +720,10 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
 
 
 def _outline_shape(pts, x0, y0, n0, r, reject_px=0.15):
-    """(x, y, e1, e2) of the ellipse (p - c)^T (N0 + E) (p - c) = rho^2 through edge
-    points, E = (e1 [[1, 0], [0, -1]] + e2 [[0, 1], [1, 0]]) / r^2, all five free
-    (Gauss-Newton, points beyond max(3 sigma, reject_px) left out); None if it fails."""
+    """(x, y, e1, e2, c11, c12, c22) of the ellipse (p - c)^T (N0 + E) (p - c) = rho^2
+    through edge points, E = (e1 [[1, 0], [0, -1]] + e2 [[0, 1], [1, 0]]) / r^2, all five
+    free (Gauss-Newton, points beyond max(3 sigma, reject_px) left out), with the
+    covariance c of (e1, e2) from the residuals; None if it fails."""
     p = np.asarray(pts[:, :2], float)
     c = np.array([x0, y0], float)
     rho, e1, e2 = 1.0, 0.0, 0.0
@@ -749,14 +750,21 @@ def _outline_shape(pts, x0, y0, n0, r, reject_px=0.15):
             res = np.abs(np.sqrt(np.clip(np.einsum("ij,jk,ik->i", d, nf, d), 0, None)) - rho) * r
             tol = max(3.0 * 1.4826 * np.median(res[keep]), reject_px)
             keep = res <= tol
-    return float(c[0]), float(c[1]), float(e1), float(e2)
+    # the shape's covariance from the last step's residuals: sigma^2 (J^T J)^-1
+    dof = max(len(sq) - 5, 1)
+    s2 = float(np.sum((sq - rho) ** 2)) / dof
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)[3:, 3:]
+    except np.linalg.LinAlgError:
+        return None
+    return float(c[0]), float(c[1]), float(e1), float(e2), cov[0, 0], cov[0, 1], cov[1, 1]
 
 
 def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
-    """(K, 4) array of (x, y, e1, e2): the tracer's outline shape in the frames where it
-    is found with its whole outline in view (edge points in every 30 degree sector),
-    relative to the calibration's (``_outline_shape``); the data of
-    ``estimate_vanishing_line``."""
+    """(K, 7) array of (x, y, e1, e2, c11, c12, c22): the tracer's outline shape and its
+    covariance in the frames where it is found with its whole outline in view (edge
+    points in every 30 degree sector), relative to the calibration's
+    (``_outline_shape``); the data of ``estimate_vanishing_line``."""
     rows, cols = covering_lattice(calibration)
     cx, cy, m11, m12, m22 = interior(calibration, 1.0)
     n11, n12, n22 = tracer_form(calibration)
@@ -779,7 +787,7 @@ def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
         shape = _outline_shape(pts[:n], x, y, n0, r)
         if shape is not None:
             out.append(shape)
-    return np.array(out).reshape(-1, 4)
+    return np.array(out).reshape(-1, 7)
 
 
 def estimate_vanishing_line(frames, calibration):
@@ -793,9 +801,20 @@ def estimate_vanishing_line(frames, calibration):
     """
     from scipy.optimize import least_squares
 
-    data = outline_shapes(frames, calibration)
-    if len(data) < 8:
+    shapes = outline_shapes(frames, calibration)
+    if len(shapes) < 8:
         return None
+    # each frame's residual whitened by its own shape covariance: a blurred, noisy or
+    # touched outline counts for what it measures
+    data = np.empty_like(shapes)
+    data[:, :4] = shapes[:, :4]
+    for k, (c11, c12, c22) in enumerate(shapes[:, 4:]):
+        try:
+            low = np.linalg.cholesky(np.array([[c11, c12], [c12, c22]]))
+        except np.linalg.LinAlgError:
+            low = np.diag([np.inf, np.inf])
+        wmat = np.linalg.inv(low)
+        data[k, 4:] = wmat[0, 0], wmat[1, 0], wmat[1, 1]
     n11, n12, n22 = tracer_form(calibration)
     r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
     det0 = n11 * n22 - n12 * n12
@@ -809,10 +828,13 @@ def estimate_vanishing_line(frames, calibration):
         except ValueError:
             return np.full(2 * len(data), 1e3)
         out = []
-        for x, y, e1, e2 in data:
+        for x, y, e1, e2, w11, w12, w22 in data:
             f11, f12, f22 = local_form(x, y, *metric, det0)
-            out.append(e1 - (0.5 * r * r * ((f11 - n11) - (f22 - n22)) + c1))
-            out.append(e2 - (r * r * (f12 - n12) + c2))
+            d1 = e1 - (0.5 * r * r * ((f11 - n11) - (f22 - n22)) + c1)
+            d2 = e2 - (r * r * (f12 - n12) + c2)
+            # whitened by the frame's own shape covariance (w = its inverse Cholesky)
+            out.append(w11 * d1)
+            out.append(w12 * d1 + w22 * d2)
         return np.array(out)
 
     fit = least_squares(resid, np.zeros(4), method="lm")
