@@ -798,6 +798,19 @@ def estimate_vanishing_line(frames, calibration):
     camera's). (0, 0, 1), a camera that looks straight down, when the line found is
     not significant (chi^2 with 2 degrees of freedom below its 99 % quantile); None
     when fewer than 8 frames show a whole outline.
+
+    Parameters
+    ----------
+    frames : iterable of (H, W) uint8
+        Frames of one camera with the tracer in view in many places (a
+        calibration's frames; the more whole outlines the better: on the
+        corpus 12 find a tilt of 7 degrees to 4-30 %, 70 to 2-30 %).
+    calibration : Calibration
+        The rim's ellipse (px) and the tracer's size.
+
+    Returns
+    -------
+    (3,) array (a, b, c = 1), a u + b v + c = 0 px, or None.
     """
     from scipy.optimize import least_squares
 
