@@ -804,7 +804,8 @@ def estimate_vanishing_line(frames, calibration):
     frames : iterable of (H, W) uint8
         Frames of one camera with the tracer in view in many places (a
         calibration's frames; the more whole outlines the better: on the
-        corpus 12 find a tilt of 7 degrees to 4-30 %, 70 to 2-30 %).
+        corpus' tilted setups the line's error was 1-61 % from 12 whole
+        outlines, a weak tilt sometimes not found, 1-28 % from about 70).
     calibration : Calibration
         The rim's ellipse (px) and the tracer's size.
 
