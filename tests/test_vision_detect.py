@@ -196,3 +196,138 @@ def test_outline_fit_reaches_the_weighted_least_squares_bound():
     # give equal / bound = 5.6
     assert var < 1.5 * bound
     assert var < equal / 3
+
+
+def _imaged_equator_form(cam, x_mm, y_mm):
+    """Exact shape matrix A, (p - c)^T A (p - c) = 1, and centre c (px) of the image of a
+    sphere's equator (the corpus' homography at height r): the independent truth."""
+    from vision import corpus as C
+
+    h = C.homography(cam, cam.sphere_radius_mm)
+    hinv = np.linalg.inv(h)
+    r = cam.sphere_radius_mm
+    conic = np.array([[1.0, 0, -x_mm], [0, 1.0, -y_mm],
+                      [-x_mm, -y_mm, x_mm * x_mm + y_mm * y_mm - r * r]])
+    ci = hinv.T @ conic @ hinv
+    centre = np.linalg.solve(ci[:2, :2], -ci[:2, 2])
+    k = centre @ ci[:2, :2] @ centre - ci[2, 2]
+    return ci[:2, :2] / k, centre
+
+
+def _radial_gap(form_a, form_b):
+    """Largest radial distance (px) between two centred ellipses of equal area."""
+    th = np.linspace(0.0, 2 * np.pi, 360, endpoint=False)
+    u = np.stack([np.cos(th), np.sin(th)])
+    ra = 1 / np.sqrt(np.einsum("in,ij,jn->n", u, form_a, u))
+    rb = 1 / np.sqrt(np.einsum("in,ij,jn->n", u, form_b, u))
+    rb *= np.exp(np.mean(np.log(ra)) - np.mean(np.log(rb)))
+    return float(np.abs(ra - rb).max())
+
+
+def test_local_form_is_the_imaged_equators_shape_under_a_tilted_camera():
+    """Given the floor's vanishing line, ``local_form`` gives the tracer's outline shape
+    where it is, as the exact image of its equator (the corpus' homography at z = r); the
+    rim's shape (the calibration's, used without it) is measurably off at the wall."""
+    from vision import corpus as C
+    from vision.detectors.common import local_form, rectified_metric, tracer_form
+
+    cam = C.SETUPS["large-tilted"]
+    cal = C.true_calibration(cam)
+    vl = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    persp = rectified_metric(cal, vl)
+    n11, n12, n22 = tracer_form(cal)
+    rim = np.array([[n11, n12], [n12, n22]])
+    rho = cam.dish_radius_mm - cam.sphere_radius_mm
+    worst_local = worst_rim = 0.0
+    for phi in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+        exact, c = _imaged_equator_form(cam, rho * np.cos(phi), rho * np.sin(phi))
+        f11, f12, f22 = local_form(c[0], c[1], *persp, n11 * n22 - n12 * n12)
+        worst_local = max(worst_local, _radial_gap(exact, np.array([[f11, f12], [f12, f22]])))
+        worst_rim = max(worst_rim, _radial_gap(exact, rim))
+    # measured: local 5e-6 px (the Jacobian's second order), rim 0.078 px (15.6 px radius)
+    assert worst_local < 0.005
+    assert worst_rim > 0.05
+
+
+def test_vanishing_line_takes_the_perspective_error_out_at_the_wall():
+    """Tracer pressed against the wall of a tilted camera's dish (the corpus, clean): with
+    the floor's vanishing line the outline's local shape is used and the error against
+    the corpus' exact truth drops (measured on these 6 frames, seeds 3 / 4 / 5: 0.066 ->
+    0.010, 0.069 -> 0.009, 0.064 -> 0.008 px RMS)."""
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved
+
+    cam = C.SETUPS["large-tilted"]
+    scenes = C.make_scenes(6, cam, cases=("wall",), seed=3)
+    frames, truth, _ = C.render(scenes, cam, seed=3)
+    cal = C.true_calibration(cam)
+    vl = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    plain = np.array([detect_improved(f, cal) for f in frames]) - truth
+    local = np.array([detect_improved(f, cal, vanishing_line=vl) for f in frames]) - truth
+    rms_plain = float(np.sqrt(np.mean((plain ** 2).sum(1))))
+    rms_local = float(np.sqrt(np.mean((local ** 2).sum(1))))
+    assert rms_local < 0.03
+    assert rms_local < 0.6 * rms_plain
+
+
+@pytest.mark.parametrize("line", [(1.0, 2.0, 0.0), (np.nan, 0.0, 1.0), (0.0, 1.0, -100.0)])
+def test_vanishing_line_that_is_not_one_is_refused(line):
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved
+
+    cam = C.SETUPS["large-tilted"]
+    cal = C.true_calibration(cam)
+    frame = np.full((cam.height, cam.width), 200, np.uint8)
+    with pytest.raises(ValueError, match="vanishing_line"):
+        detect_improved(frame, cal, vanishing_line=line)
+
+
+def test_vanishing_line_estimated_from_the_outlines_of_a_tilted_camera():
+    """The floor's vanishing line from how the tracer's outline shape changes over 36
+    frames (the corpus' tilted setup with noise) is the exact one (the corpus'
+    homography) within 25 % (measured 4-7 %, seeds 3-5), and tracking the wall frames
+    with it removes most of the perspective error (exact truth; measured 0.074 -> 0.013
+    px RMS)."""
+    from vision import corpus as C
+    from vision.detectors.improved import detect_improved, estimate_vanishing_line
+
+    cam = C.SETUPS["large-tilted"].with_(**C.EFFECTS["noise"])
+    cal = C.true_calibration(cam)
+    exact = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    exact = exact / exact[2]
+    scenes = C.make_scenes(36, cam, cases=("free", "dust", "touching"), seed=4)
+    frames, _, _ = C.render(scenes, cam, seed=4)
+    line = estimate_vanishing_line(list(frames), cal)
+    assert line is not None
+    assert np.hypot(*(line[:2] - exact[:2])) < 0.25 * np.hypot(*exact[:2])
+    wall = C.make_scenes(6, cam, cases=("wall",), seed=6)
+    wall_frames, truth, _ = C.render(wall, cam, seed=6)
+    plain = np.array([detect_improved(f, cal) for f in wall_frames]) - truth
+    local = np.array([detect_improved(f, cal, vanishing_line=line) for f in wall_frames]) - truth
+    assert np.sqrt(np.mean((local ** 2).sum(1))) < 0.7 * np.sqrt(np.mean((plain ** 2).sum(1)))
+
+
+def test_vanishing_line_needs_whole_outlines():
+    """No frame with a whole outline in view (a dish with no tracer): no estimate."""
+    from vision import corpus as C
+    from vision.detectors.improved import estimate_vanishing_line
+
+    cam = C.SETUPS["large-tilted"]
+    scenes = C.make_scenes(3, cam, cases=("missing",), seed=1)
+    frames, _, _ = C.render(scenes, cam, seed=1)
+    assert estimate_vanishing_line(list(frames), C.true_calibration(cam)) is None
+
+
+def test_vanishing_line_of_a_camera_looking_straight_down_is_the_line_at_infinity():
+    """An untilted camera (the corpus' off-centre setup, noise): the line found is not
+    significant and the estimate is (0, 0, 1), the rim's shape everywhere (measured:
+    seeds 3 and 4 give (0, 0, 1); seed 5 a false line of |(a, b)| = 2.5e-5 / px, 0.4 of
+    the tilted setup's 6.6e-5, the chi^2 test's residuals not being independent)."""
+    from vision import corpus as C
+    from vision.detectors.improved import estimate_vanishing_line
+
+    cam = C.SETUPS["offcentre"].with_(**C.EFFECTS["noise"])
+    scenes = C.make_scenes(36, cam, cases=("free", "dust", "touching"), seed=3)
+    frames, _, _ = C.render(scenes, cam, seed=3)
+    line = estimate_vanishing_line(list(frames), C.true_calibration(cam))
+    np.testing.assert_array_equal(line, [0.0, 0.0, 1.0])

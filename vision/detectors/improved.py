@@ -24,7 +24,11 @@ short lines through the tracer, about 1,000 px), all of them used:
    each point's error variance, s0 + noise^2 var / contrast^2, both terms
    from the residuals (``_variance_weights``: a blurred or low-contrast edge
    counts less where noise dominates). Twice, about the new centre. Against
-   the wall the arc that is left fixes the centre.
+   the wall the arc that is left fixes the centre. A tilted camera images
+   the tracer's equator with a shape that changes across the image (not the
+   rim's): given the floor's vanishing line (``estimate_vanishing_line``, from
+   how the outline's shape changes over frames; or the calibration's) the
+   outline is fitted with its local shape (``common.local_form``).
 3. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
@@ -32,18 +36,21 @@ short lines through the tracer, about 1,000 px), all of them used:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 from numba import njit
 
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
-                     interior, covering_lattice, median_u8, px, tracer_form)
+                     interior, covering_lattice, local_form, median_u8, px, rectified_metric,
+                     tracer_form)
 
-__all__ = ["detect_improved", "improved_status"]
+__all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "outline_shapes"]
 
 _MAX_RUNS = 64
 _MAX_CANDIDATES = 8
+_CHI2_2DOF_99 = 9.21  # the 99 % quantile of chi^2 with 2 degrees of freedom
 
 
 @njit(cache=True)
@@ -525,7 +532,7 @@ def _variance_weights(pts, n, keep, cxf, cyf, rho, n11, n12, n22, r, wts):
 
 @njit(cache=True)
 def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-            n_lines, span, reject_px, wall_px):
+            n_lines, span, reject_px, wall_px, persp):
     """Sub-pixel centre from the outline's edge points about (x0, y0); (x, y, ok).
 
     Twice: edge points on rows and columns through the current centre, then
@@ -535,7 +542,12 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
     """
     pts = np.empty((_MAX_POINTS, 3))
     keep = np.empty(_MAX_POINTS, np.bool_)
+    det_n = n11 * n22 - n12 * n12
     for it in range(2):
+        if persp[2] != 0.0:
+            # the outline's shape where the tracer is (a tilted camera's perspective)
+            n11, n12, n22 = local_form(x0, y0, persp[0], persp[1], persp[2], persp[3],
+                                       persp[4], persp[5], det_n)
         n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
                          n_lines, span, wall_px, pts)
         if n < 6:
@@ -554,7 +566,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
 
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
-                     threshold_in, m, n_lines, span, reject_px, wall_px):
+                     threshold_in, m, n_lines, span, reject_px, wall_px, persp):
     bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
@@ -600,7 +612,7 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     n_ok = 0
     for c in range(nc):
         x, y, ok = _refine(frame, cand[c, 0], cand[c, 1], cx, cy, m11, m12, m22, n11, n12, n22,
-                           r, threshold, m, n_lines, span, reject_px, wall_px)
+                           r, threshold, m, n_lines, span, reject_px, wall_px, persp)
         if not ok:
             continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
@@ -633,11 +645,24 @@ def _add_candidate(cand, nc, x, y, score, diam):
     return nc
 
 
+_NO_PERSPECTIVE = np.zeros(6)
+
+
+@functools.lru_cache(maxsize=16)
+def _perspective(calibration, vanishing_line):
+    return np.array(rectified_metric(calibration, vanishing_line))
+
+
 def improved_status(frame, calibration, threshold: float | None = None, edge_halfwidth: int = 2,
                     n_lines: int = 29, span: float = 0.75, margin_px: float = 1.0,
-                    reject_px: float = 0.15, wall_px: float = 0.0):
+                    reject_px: float = 0.15, wall_px: float = 0.0, vanishing_line=None):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
+    if vanishing_line is None:
+        # a calibration that has found the floor's vanishing line carries it
+        vanishing_line = getattr(calibration, "vanishing_line", None)
+    persp = (_NO_PERSPECTIVE if vanishing_line is None
+             else _perspective(calibration, tuple(float(v) for v in np.ravel(vanishing_line))))
     rows, cols = covering_lattice(calibration)
     cx, cy, m11, m12, m22 = interior(calibration, margin_px)
     n11, n12, n22 = tracer_form(calibration)
@@ -645,13 +670,13 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
     return _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                             -1.0 if threshold is None else float(threshold),
                             int(edge_halfwidth), int(n_lines), float(span),
-                            float(reject_px), float(wall_px))
+                            float(reject_px), float(wall_px), persp)
 
 
 def detect_improved(frame: np.ndarray, calibration, threshold: float | None = None,
                     edge_halfwidth: int = 2, n_lines: int = 29, span: float = 0.75,
                     margin_px: float = 1.0, reject_px: float = 0.15,
-                    wall_px: float = 0.0) -> tuple[float, float]:
+                    wall_px: float = 0.0, vanishing_line=None) -> tuple[float, float]:
     """Sub-pixel outline-fit detector (see the module docstring).
 
     Parameters
@@ -675,11 +700,177 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
     wall_px : float
         A chord end whose edge window comes this close to the interior limit
         is not used (the wall's shadow on the floor).
+    vanishing_line : (3,) or None
+        The floor's vanishing line (a, b, c), a u + b v + c = 0 px, of a
+        tilted camera (``estimate_vanishing_line``): the tracer's outline is
+        then fitted with the shape an imaged circle has where the tracer is
+        (``common.rectified_metric``) instead of the rim's. None: the
+        calibration's ``vanishing_line`` attribute if it has one, else the
+        rim's shape everywhere (exact for a camera looking straight down).
+        The rim's ellipse alone does not fix the line; on the corpus' tilted
+        setup the rim's shape is up to 0.078 px off the outline at the wall.
 
     Returns
     -------
     (x, y) px, or (NaN, NaN) when there is no tracer or two candidates.
     """
     x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_lines, span,
-                              margin_px, reject_px, wall_px)
+                              margin_px, reject_px, wall_px, vanishing_line)
     return x, y
+
+
+def _outline_shape(pts, x0, y0, n0, r, reject_px=0.15):
+    """(x, y, e1, e2, c11, c12, c22) of the ellipse (p - c)^T (N0 + E) (p - c) = rho^2
+    through edge points, E = (e1 [[1, 0], [0, -1]] + e2 [[0, 1], [1, 0]]) / r^2, all five
+    free (Gauss-Newton, points beyond max(3 sigma, reject_px) left out), with the
+    covariance c of (e1, e2) from the residuals; None if it fails."""
+    p = np.asarray(pts[:, :2], float)
+    c = np.array([x0, y0], float)
+    rho, e1, e2 = 1.0, 0.0, 0.0
+    keep = np.ones(len(p), bool)
+    for it in range(12):
+        nf = n0 + np.array([[e1, e2], [e2, -e1]]) / (r * r)
+        d = p[keep] - c
+        g = d @ nf
+        q = np.einsum("ij,ij->i", d, g)
+        if (q <= 0).any() or keep.sum() < 12:
+            return None
+        sq = np.sqrt(q)
+        jac = np.column_stack([-g[:, 0] / sq, -g[:, 1] / sq, -np.ones_like(sq),
+                               0.5 * (d[:, 0] ** 2 - d[:, 1] ** 2) / (r * r * sq),
+                               d[:, 0] * d[:, 1] / (r * r * sq)])
+        step = np.linalg.lstsq(jac, -(sq - rho), rcond=None)[0]
+        c = c + step[:2]
+        rho += step[2]
+        e1 += step[3]
+        e2 += step[4]
+        if it >= 3:
+            nf = n0 + np.array([[e1, e2], [e2, -e1]]) / (r * r)
+            d = p - c
+            res = np.abs(np.sqrt(np.clip(np.einsum("ij,jk,ik->i", d, nf, d), 0, None)) - rho) * r
+            tol = max(3.0 * 1.4826 * np.median(res[keep]), reject_px)
+            keep = res <= tol
+    # the shape's covariance from the last step's residuals: sigma^2 (J^T J)^-1
+    dof = max(len(sq) - 5, 1)
+    s2 = float(np.sum((sq - rho) ** 2)) / dof
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)[3:, 3:]
+    except np.linalg.LinAlgError:
+        return None
+    return float(c[0]), float(c[1]), float(e1), float(e2), cov[0, 0], cov[0, 1], cov[1, 1]
+
+
+def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
+    """(K, 7) array of (x, y, e1, e2, c11, c12, c22): the tracer's outline shape and its
+    covariance in the frames where it is found with its whole outline in view (edge
+    points in every 30 degree sector), relative to the calibration's
+    (``_outline_shape``); the data of ``estimate_vanishing_line``."""
+    rows, cols = covering_lattice(calibration)
+    cx, cy, m11, m12, m22 = interior(calibration, 1.0)
+    n11, n12, n22 = tracer_form(calibration)
+    n0 = np.array([[n11, n12], [n12, n22]])
+    r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
+    out = []
+    pts = np.empty((_MAX_POINTS, 3))
+    for frame in frames:
+        check_frame(frame)
+        x, y, status = improved_status(frame, calibration)
+        if status != FOUND:
+            continue
+        bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
+        n = _edge_points(frame, x, y, cx, cy, m11, m12, m22, n11, n12, n22, r, 0.5 * bg, 2,
+                         n_lines, span, 0.0, pts)
+        ang = np.arctan2(pts[:n, 1] - y, pts[:n, 0] - x)
+        sectors = np.bincount(((ang + np.pi) / (np.pi / 6)).astype(int) % 12, minlength=12)
+        if n < 24 or sectors.min() < 2:
+            continue
+        shape = _outline_shape(pts[:n], x, y, n0, r)
+        if shape is not None:
+            out.append(shape)
+    return np.array(out).reshape(-1, 7)
+
+
+def estimate_vanishing_line(frames, calibration):
+    """The floor's vanishing line (a, b, c) from how the tracer's outline shape
+    changes across the image (``outline_shapes``): the line for which
+    ``common.local_form`` predicts the measured ellipticities, up to a constant
+    ellipticity common to all frames (a shadow's or the light's, not the
+    camera's). (0, 0, 1), a camera that looks straight down, when the line found is
+    not significant (chi^2 with 2 degrees of freedom below its 99 % quantile); None
+    when fewer than 8 frames show a whole outline.
+
+    Parameters
+    ----------
+    frames : iterable of (H, W) uint8
+        Frames of one camera with the tracer in view in many places (a
+        calibration's frames; the more whole outlines the better: on the
+        corpus' tilted setups the line's error was 1-61 % from 12 whole
+        outlines, a weak tilt sometimes not found, 1-28 % from about 70).
+    calibration : Calibration
+        The rim's ellipse (px) and the tracer's size.
+
+    Returns
+    -------
+    (3,) array (a, b, c = 1), a u + b v + c = 0 px, or None.
+    """
+    from scipy.optimize import least_squares
+
+    shapes = outline_shapes(frames, calibration)
+    if len(shapes) < 8:
+        return None
+    # each frame's residual whitened by its own shape covariance: a blurred, noisy or
+    # touched outline counts for what it measures
+    data = np.empty_like(shapes)
+    data[:, :4] = shapes[:, :4]
+    for k, (c11, c12, c22) in enumerate(shapes[:, 4:]):
+        try:
+            low = np.linalg.cholesky(np.array([[c11, c12], [c12, c22]]))
+        except np.linalg.LinAlgError:
+            low = np.diag([np.inf, np.inf])
+        wmat = np.linalg.inv(low)
+        data[k, 4:] = wmat[0, 0], wmat[1, 0], wmat[1, 1]
+    n11, n12, n22 = tracer_form(calibration)
+    r = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
+    det0 = n11 * n22 - n12 * n12
+    scale = 1.0 / max(calibration.frame_shape or (1000,))
+
+    def resid(par):
+        l1, l2, c1, c2 = par
+        l = (l1 * scale, l2 * scale, 1.0)
+        try:
+            metric = rectified_metric(calibration, l)
+        except ValueError:
+            return np.full(2 * len(data), 1e3)
+        out = []
+        for x, y, e1, e2, w11, w12, w22 in data:
+            f11, f12, f22 = local_form(x, y, *metric, det0)
+            d1 = e1 - (0.5 * r * r * ((f11 - n11) - (f22 - n22)) + c1)
+            d2 = e2 - (r * r * (f12 - n12) + c2)
+            # whitened by the frame's own shape covariance (w = its inverse Cholesky)
+            out.append(w11 * d1)
+            out.append(w12 * d1 + w22 * d2)
+        return np.array(out)
+
+    fit = least_squares(resid, np.zeros(4), method="lm")
+    # frames whose shape is off the model by more than 3 sigma (a touching sphere that
+    # bent the fit) are left out, once
+    res = resid(fit.x).reshape(-1, 2)
+    dist = np.hypot(res[:, 0], res[:, 1])
+    good = dist <= 3.0 * 1.4826 * np.median(dist) + 1e-12
+    if good.sum() >= 8 and not good.all():
+        data = data[good]
+        fit = least_squares(resid, fit.x, method="lm")
+    # A camera that looks straight down (l = (0, 0, 1)) unless the data rule it out: the
+    # line's covariance from the fit's residuals, a chi^2 test with 2 degrees of freedom
+    # at 99 %; an insignificant line would only add its noise to every outline's shape.
+    jac = fit.jac
+    dof = max(jac.shape[0] - jac.shape[1], 1)
+    s2 = float(fit.fun @ fit.fun) / dof
+    try:
+        cov = s2 * np.linalg.inv(jac.T @ jac)[:2, :2]
+        chi2 = float(fit.x[:2] @ np.linalg.solve(cov, fit.x[:2]))
+    except np.linalg.LinAlgError:
+        chi2 = 0.0
+    if not chi2 > _CHI2_2DOF_99:
+        return np.array([0.0, 0.0, 1.0])
+    return np.array([fit.x[0] * scale, fit.x[1] * scale, 1.0])
