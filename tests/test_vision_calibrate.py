@@ -145,3 +145,18 @@ def test_saved_calibration_keeps_its_sigma(tmp_path):
     assert back.frame_shape == cal.frame_shape
     x, y = cal.to_px(np.array([30.0, -12.0]), np.array([5.0, 41.0]))
     np.testing.assert_allclose(back.to_mm(x, y), ([30.0, -12.0], [5.0, 41.0]), atol=1e-12)
+
+
+def test_vanishing_line_survives_save_and_load_and_a_bad_one_is_refused(tmp_path):
+    from vision.calibrate import Calibration
+
+    cal = Calibration(120.0, 110.0, 2.1, 105.0, axis_ratio=0.97, ellipse_angle_rad=0.3,
+                      vanishing_line=np.array([1e-4, -2e-4, 1.0]))
+    assert cal.vanishing_line == (1e-4, -2e-4, 1.0)
+    path = tmp_path / "cal.json"
+    cal.save(path)
+    back = Calibration.load(path)
+    assert back.vanishing_line == cal.vanishing_line
+    hash(back)   # still usable as a cache key
+    with pytest.raises(ValueError, match="vanishing_line"):
+        Calibration(120.0, 110.0, 2.1, 105.0, vanishing_line=(1.0, float("nan"), 1.0))

@@ -80,3 +80,41 @@ def test_bench_track_cli(tmp_path, capsys, monkeypatch):
     assert args.func(args) == 0
     assert sorted(p.name for p in (tmp_path / "b").iterdir()) == ["bench_track.csv",
                                                                   "bench_track.png"]
+
+
+def test_track_finds_a_tilted_cameras_vanishing_line_and_saves_it(tmp_path, capsys):
+    """A tilted camera (the independent corpus' renderer, no code shared with our camera):
+    ``replicate track`` with the improved detector estimates the floor's vanishing line
+    from the clip (the exact one: the corpus' homography), writes it into the saved
+    calibration, and a rerun with ``--calibration`` reuses it to the last digit
+    (measured: the line within 10 % of the exact one; 0.039 -> 0.017 px RMS against the
+    corpus' truth without and with it, ring calibration from the first frame)."""
+    import cv2
+
+    from vision import corpus as C
+
+    cam = C.SETUPS["large-tilted"].with_(**C.EFFECTS["noise"])
+    scenes = C.make_scenes(40, cam, cases=("free", "wall", "touching"), seed=11)
+    frames, truth, _ = C.render(scenes, cam, seed=11)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k, f in enumerate(frames):
+        cv2.imwrite(str(folder / f"f{k:03d}.png"), f)
+    out = tmp_path / "tracks.csv"
+    args = parse(track, ["track", str(folder), "--out", str(out)])
+    assert args.func(args) == 0
+    assert "vanishing line" in capsys.readouterr().out
+    saved = json.loads((tmp_path / "tracks.csv.calibration.json").read_text())
+    exact = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
+    exact = exact / exact[2]
+    line = np.array(saved["vanishing_line"])
+    assert np.hypot(*(line[:2] - exact[:2])) < 0.3 * np.hypot(*exact[:2])
+    df = pd.read_csv(out)
+    err = np.hypot(df["x"] - truth[:, 0], df["y"] - truth[:, 1])
+    assert df["found"].all() and np.sqrt(np.mean(err ** 2)) < 0.05
+    again = tmp_path / "again.csv"
+    args = parse(track, ["track", str(folder), "--out", str(again),
+                         "--calibration", str(tmp_path / "tracks.csv.calibration.json")])
+    assert args.func(args) == 0
+    assert "source: file" in capsys.readouterr().out
+    pd.testing.assert_frame_equal(pd.read_csv(again), df)

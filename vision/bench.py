@@ -47,6 +47,7 @@ import pandas as pd
 from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frames, tracer_truth_px
 from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
+from .detectors.improved import with_vanishing_line
 from .synthetic import cluster_scenes, random_scenes
 from .track import render_and_track
 
@@ -204,10 +205,13 @@ def _corpus_rows(n_frames, detectors, effects, seed, repeat, trackpy_frames, bar
     for effect, clips in by_effect.items():
         if bar is not None:
             bar.update()
+        # the exact rim, with the floor's vanishing line a user's calibration would
+        # carry (``replicate track`` estimates it from the clip's frames; a tilted camera)
+        cals = [with_vanishing_line(C.true_calibration(clip.camera), list(clip.frames))
+                for clip in clips]
         for det in detectors:
             ests, stats, truths, walls, ones, nones, twos, us_all, n_all = ([] for _ in range(9))
-            for clip in clips:
-                cal = C.true_calibration(clip.camera)
+            for clip, cal in zip(clips, cals):
                 frames = list(clip.frames)
                 if det == "trackpy":
                     frames = frames[: max(trackpy_frames // len(clips), len(C.CASES))]

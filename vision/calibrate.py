@@ -69,6 +69,12 @@ class Calibration:
     frame_shape : (int, int) or None
         (height, width) of the frames it was made from; frames of another
         size are refused (``check_frame``).
+    vanishing_line : (float, float, float) or None
+        The floor's vanishing line (a, b, c), a u + b v + c = 0 in px, of a
+        tilted camera, from which the improved detector takes the tracer's
+        outline shape at each place in the image
+        (``vision.detectors.improved.estimate_vanishing_line``); None: not
+        estimated (a camera looking straight down).
     """
 
     cx: float
@@ -84,6 +90,7 @@ class Calibration:
     sigma_cy_px: float = float("nan")
     sigma_px_per_mm: float = float("nan")
     frame_shape: tuple[int, int] | None = None
+    vanishing_line: tuple[float, float, float] | None = None
 
     def __post_init__(self):
         for f in ("cx", "cy", "ellipse_angle_rad"):
@@ -98,6 +105,13 @@ class Calibration:
                              "(minor / major axis of the dish's image)")
         if self.frame_shape is not None:
             object.__setattr__(self, "frame_shape", tuple(int(v) for v in self.frame_shape))
+        if self.vanishing_line is not None:
+            line = tuple(float(v) for v in np.ravel(self.vanishing_line))
+            if len(line) != 3 or not all(math.isfinite(v) for v in line):
+                raise ValueError(f"Calibration.vanishing_line = {self.vanishing_line!r}; allowed: "
+                                 "None or three finite numbers (a, b, c), a u + b v + c = 0 px")
+            # a tuple, not an array: a calibration is hashable (detectors cache on it)
+            object.__setattr__(self, "vanishing_line", line)
 
     @property
     def sphere_radius_px(self) -> float:
@@ -152,11 +166,15 @@ class Calibration:
         if self.axis_ratio != 1.0:
             text += (f", ellipse axis ratio {self.axis_ratio:.4f} at "
                      f"{math.degrees(self.ellipse_angle_rad):.1f} deg")
+        if self.vanishing_line is not None:
+            a, b, c = self.vanishing_line
+            text += f", floor's vanishing line {a:.4g} u + {b:.4g} v + {c:.4g} = 0 px"
         return text + f" (R = {self.dish_radius_mm:g} mm; source: {self.source})"
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["frame_shape"] = list(self.frame_shape) if self.frame_shape else None
+        d["vanishing_line"] = list(self.vanishing_line) if self.vanishing_line else None
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
     def save(self, path) -> None:

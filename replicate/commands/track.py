@@ -16,6 +16,10 @@ detected from the first frame unless ``--bit-depth`` gives it.
 
 from __future__ import annotations
 
+#: Frames, spread over the clip, from which a tilted camera's vanishing line is
+#: estimated (about 80 whole outlines find a weak tilt that 28 may miss).
+VANISHING_LINE_FRAMES = 80
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser("track", help="track the black tracer in a video or image folder",
@@ -73,6 +77,23 @@ def run(args) -> int:
             import dataclasses
 
             cal = dataclasses.replace(cal, frame_shape=first.shape[:2])
+    if args.detector == "improved":
+        # a tilted camera (the rim an ellipse): the floor's vanishing line from how the
+        # tracer's outline changes shape across the clip (frames spread over it)
+        from vision.detectors.improved import with_vanishing_line
+
+        import numpy as np
+
+        if cal.axis_ratio < 1.0 and cal.vanishing_line is None:
+            picks = np.unique(np.linspace(0, len(seq) - 1,
+                                          min(len(seq), VANISHING_LINE_FRAMES)).astype(int))
+            frames = []
+            for k in picks:
+                try:
+                    frames.append(seq.get_frame(int(k)))
+                except ValueError:   # a truncated video: the frames before its end
+                    break
+            cal = with_vanishing_line(cal, frames)
     print(f"calibration: {cal.describe()}")
     options = {}
     if args.threshold is not None:

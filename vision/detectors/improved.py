@@ -46,7 +46,8 @@ from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, hal
                      interior, covering_lattice, local_form, median_u8, px, rectified_metric,
                      tracer_form)
 
-__all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "outline_shapes"]
+__all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "outline_shapes",
+           "with_vanishing_line"]
 
 _MAX_RUNS = 64
 _MAX_CANDIDATES = 8
@@ -874,3 +875,34 @@ def estimate_vanishing_line(frames, calibration):
     if not chi2 > _CHI2_2DOF_99:
         return np.array([0.0, 0.0, 1.0])
     return np.array([fit.x[0] * scale, fit.x[1] * scale, 1.0])
+
+
+def with_vanishing_line(calibration, frames):
+    """The calibration with the floor's vanishing line of a tilted camera attached.
+
+    A camera that looks straight down images the dish's rim as a circle
+    (``axis_ratio`` 1): the calibration is returned as it is. For an ellipse,
+    the line is estimated from the frames (``estimate_vanishing_line``) and
+    attached when it is significant; the improved detector then takes the
+    tracer's outline shape at each place from it. A calibration that already
+    carries a line (e.g. a saved one) is returned as it is.
+
+    Parameters
+    ----------
+    calibration : Calibration
+    frames : sequence of (H, W) uint8
+        Frames of that camera, the tracer in many places (about 80 spread over
+        a clip find a weak tilt that 28 may miss).
+
+    Returns
+    -------
+    Calibration
+    """
+    import dataclasses
+
+    if calibration.axis_ratio >= 1.0 or calibration.vanishing_line is not None:
+        return calibration
+    line = estimate_vanishing_line(frames, calibration)
+    if line is None or (line[0] == 0.0 and line[1] == 0.0):
+        return calibration
+    return dataclasses.replace(calibration, vanishing_line=tuple(float(v) for v in line))
