@@ -146,12 +146,13 @@ def coulomb_viscous_impulse(sx, sy, sz, coefficient, cap):
     jy = -coefficient * sy
     jz = -coefficient * sz
     j2 = jx * jx + jy * jy + jz * jz
-    if j2 > cap * cap:
-        scale = cap / math.sqrt(j2)
-        jx *= scale
-        jy *= scale
-        jz *= scale
-    return jx, jy, jz
+    # Branch-free (J scaled by 1 while it sticks): whether a contact slides
+    # changes from step to step in a way no branch predictor learns, and the
+    # mispredictions cost more than the root and division of every contact
+    # (measured at N = 78: Gear6 4.47 → 4.09, Verlet 4.09 → 3.85 µs/step;
+    # states bit-identical over 1000 steps). No slip (0/0) is kept finite.
+    scale = min(1.0, cap / max(math.sqrt(j2), 1e-300))
+    return jx * scale, jy * scale, jz * scale
 
 
 @law

@@ -82,3 +82,21 @@ def test_bad_impact_input():
         impact(-1.0)
     with pytest.raises(ValueError, match="against"):
         impact(0.1, "floor")
+
+
+@pytest.mark.parametrize("slip,coefficient,cap,expected", [
+    # sticking: the viscous impulse −c s, below the cap
+    ((1e-3, -2e-3, 0.0), 0.5, 1.0, (-5e-4, 1e-3, 0.0)),
+    # sliding: along −s with |J| = cap exactly
+    ((3.0, 4.0, 0.0), 1.0, 2.0, (-1.2, -1.6, 0.0)),
+    # no slip, no normal force (a contact that just closed): nothing, and finite
+    ((0.0, 0.0, 0.0), 0.5, 0.0, (0.0, 0.0, 0.0)),
+    # no slip, a normal force: nothing
+    ((0.0, 0.0, 0.0), 0.5, 1.0, (0.0, 0.0, 0.0)),
+])
+def test_coulomb_viscous_impulse_against_its_closed_form(slip, coefficient, cap, expected):
+    from sim.contacts import coulomb_viscous_impulse
+
+    j = coulomb_viscous_impulse(*slip, coefficient, cap)
+    assert np.all(np.isfinite(j))
+    assert j == pytest.approx(expected, rel=1e-12, abs=1e-300)
