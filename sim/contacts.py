@@ -195,10 +195,10 @@ def rng_next(x):
     """One step of the xorshift64* generator: the next state (uint64) and a
     uniform deviate in [−1, 1) drawn from it.
 
-    The kernels keep the state in a local variable across a loop and write it
-    back once (:func:`rng_uniform` does both per call): a state read from and
-    written to its array at every sphere puts a store-to-load round trip into
-    the loop's dependency chain (measured 0.7 µs/step of roughness at N = 78).
+    The force kernel keeps the state in a local variable across its loop
+    over spheres and writes it back once (:func:`rng_uniform` reads and
+    writes the array at every call); the sequence is the same either way
+    (measured: no change of the step's cost at N = 78).
     """
     x ^= x >> np.uint64(12)
     x ^= x << np.uint64(25)
