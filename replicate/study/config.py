@@ -43,7 +43,7 @@ class StudyConfig:
     dts: tuple = (5e-6, 1e-5, 2e-5, 2.5e-5, 4e-5, 5e-5, 6.25e-5, "max")
     obs_dts: tuple = (2.5e-5, 5e-5, "max")
     obs_ns: tuple = (10, 45, 70)
-    obs_seeds: int = 3
+    obs_seeds: int = 8
     obs_relax: float = 4.0
     obs_record: float = 10.0
     reference: tuple = ("verlet", "explicit", 5e-6)
