@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim.neighbours import SPREAD_WINDOW, build_pairs, spread_pairs
+from sim.neighbours import build_pairs, spread_pairs
 
 
 def all_pairs_within(pos, cutoff):
@@ -62,7 +62,11 @@ def test_spread_pairs_is_a_permutation_without_a_shared_sphere_nearby():
     count = build_pairs(pos, cutoff, pi, pj)
     before = sorted(zip(pi[:count].tolist(), pj[:count].tolist()))
     assert before == sorted(all_pairs_within(pos, cutoff))
-    window = SPREAD_WINDOW
+    # what the impulse pass needs: a few consecutive contacts without a shared
+    # sphere, so that the processor overlaps their dependency chains (4: a
+    # contact's chain is about 4 times its issue time; independent of the
+    # module's own window)
+    window = 4
     # the cell search's order puts a sphere's pairs one after the other
     assert len(_repeats_within(pi[:count], pj[:count], window)) > count // 2
     spread_pairs(pi, pj, count, np.zeros((3, len(pi)), dtype=np.int64),
