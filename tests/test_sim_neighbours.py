@@ -63,9 +63,8 @@ def test_spread_pairs_is_a_permutation_without_a_shared_sphere_nearby():
     before = sorted(zip(pi[:count].tolist(), pj[:count].tolist()))
     assert before == sorted(all_pairs_within(pos, cutoff))
     # what the impulse pass needs: a few consecutive contacts without a shared
-    # sphere, so that the processor overlaps their dependency chains (4: a
-    # contact's chain is about 4 times its issue time; independent of the
-    # module's own window)
+    # sphere, so that the processor can overlap them (windows of 3, 6 and 10
+    # were measured equally fast; 4 is asked here, not the module's constant)
     window = 4
     # the cell search's order puts a sphere's pairs one after the other
     assert len(_repeats_within(pi[:count], pj[:count], window)) > count // 2
