@@ -163,8 +163,9 @@ def _refresh_pairs(pos, prm, ws, step):
     n = pos.shape[0]
     ref = ws.ref
     # a float maximum does not vectorise; a vectorised count of the spheres
-    # that moved too far was 2× faster alone but made the step 0.45 µs slower
-    # at N = 78 (measured, not understood; kept scalar)
+    # that moved too far was 2× faster alone, but in the whole step it was
+    # 0.45 µs slower once and no faster once, interleaved with this loop at
+    # N = 78 (kept scalar)
     moved = 0.0
     for i in range(n):
         dx = pos[i, 0] - ref[i, 0]

@@ -84,6 +84,8 @@ def run(args) -> int:
 
         import numpy as np
 
+        # with_vanishing_line returns a circle's or a saved line's calibration as it
+        # is; asking first spares reading 80 frames from the video for nothing
         if cal.axis_ratio < 1.0 and cal.vanishing_line is None:
             picks = np.unique(np.linspace(0, len(seq) - 1,
                                           min(len(seq), VANISHING_LINE_FRAMES)).astype(int))
