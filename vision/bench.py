@@ -48,6 +48,7 @@ from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frames, tracer_truth_px
 from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
 from .detectors.improved import with_vanishing_line
+from .detectors.shadow import with_shadow
 from .synthetic import cluster_scenes, random_scenes
 from .track import render_and_track
 
@@ -206,8 +207,10 @@ def _corpus_rows(n_frames, detectors, effects, seed, repeat, trackpy_frames, bar
         if bar is not None:
             bar.update()
         # the exact rim, with the floor's vanishing line a user's calibration would
-        # carry (``replicate track`` estimates it from the clip's frames; a tilted camera)
-        cals = [with_vanishing_line(C.true_calibration(clip.camera), list(clip.frames))
+        # carry (``replicate track`` estimates it from the clip's frames; a tilted camera),
+        # and the tracer's attached shadow measured from the same frames
+        cals = [with_shadow(with_vanishing_line(C.true_calibration(clip.camera),
+                                                list(clip.frames)), list(clip.frames))
                 for clip in clips]
         for det in detectors:
             ests, stats, truths, walls, ones, nones, twos, us_all, n_all = ([] for _ in range(9))

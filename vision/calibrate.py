@@ -91,6 +91,7 @@ class Calibration:
     sigma_px_per_mm: float = float("nan")
     frame_shape: tuple[int, int] | None = None
     vanishing_line: tuple[float, float, float] | None = None
+    shadow: tuple[float, ...] | None = None
 
     def __post_init__(self):
         for f in ("cx", "cy", "ellipse_angle_rad"):
@@ -112,6 +113,14 @@ class Calibration:
                                  "None or three finite numbers (a, b, c), a u + b v + c = 0 px")
             # a tuple, not an array: a calibration is hashable (detectors cache on it)
             object.__setattr__(self, "vanishing_line", line)
+        if self.shadow is not None:
+            sh = tuple(float(v) for v in np.ravel(self.shadow))
+            if len(sh) != 6 or not all(math.isfinite(v) for v in sh) or not (
+                    0.0 < sh[1] < math.pi / 2 and 0.0 <= sh[2] < 1.0 and sh[3] > 0.0):
+                raise ValueError(f"Calibration.shadow = {self.shadow!r}; allowed: None or six "
+                                 "finite numbers (azimuth rad, elevation 0 .. pi/2 rad, depth "
+                                 "0 .. 1, width px > 0, parallax, rms)")
+            object.__setattr__(self, "shadow", sh)
 
     @property
     def sphere_radius_px(self) -> float:
@@ -169,12 +178,17 @@ class Calibration:
         if self.vanishing_line is not None:
             a, b, c = self.vanishing_line
             text += f", floor's vanishing line {a:.4g} u + {b:.4g} v + {c:.4g} = 0 px"
+        if self.shadow is not None:
+            text += (f", light at elevation {math.degrees(self.shadow[1]):.1f} deg (tracer's "
+                     f"shadow towards {math.degrees(self.shadow[0]):.0f} deg, depth "
+                     f"{self.shadow[2]:.2f})")
         return text + f" (R = {self.dish_radius_mm:g} mm; source: {self.source})"
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["frame_shape"] = list(self.frame_shape) if self.frame_shape else None
         d["vanishing_line"] = list(self.vanishing_line) if self.vanishing_line else None
+        d["shadow"] = list(self.shadow) if self.shadow else None
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in d.items()}
 
     def save(self, path) -> None:

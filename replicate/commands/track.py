@@ -79,14 +79,17 @@ def run(args) -> int:
             cal = dataclasses.replace(cal, frame_shape=first.shape[:2])
     if args.detector == "improved":
         # a tilted camera (the rim an ellipse): the floor's vanishing line from how the
-        # tracer's outline changes shape across the clip (frames spread over it)
+        # tracer's outline changes shape across the clip (frames spread over it); any
+        # camera: the tracer's attached shadow (the light's direction) from the same frames
         from vision.detectors.improved import with_vanishing_line
+        from vision.detectors.shadow import with_shadow
 
         import numpy as np
 
-        # with_vanishing_line returns a circle's or a saved line's calibration as it
-        # is; asking first spares reading 80 frames from the video for nothing
-        if cal.axis_ratio < 1.0 and cal.vanishing_line is None:
+        # both return a saved line's or shadow's calibration as it is; asking first spares
+        # reading 80 frames from the video for nothing
+        need_line = cal.axis_ratio < 1.0 and cal.vanishing_line is None
+        if need_line or cal.shadow is None:
             picks = np.unique(np.linspace(0, len(seq) - 1,
                                           min(len(seq), VANISHING_LINE_FRAMES)).astype(int))
             frames = []
@@ -95,7 +98,9 @@ def run(args) -> int:
                     frames.append(seq.get_frame(int(k)))
                 except ValueError:   # a truncated video: the frames before its end
                     break
-            cal = with_vanishing_line(cal, frames)
+            if need_line:
+                cal = with_vanishing_line(cal, frames)
+            cal = with_shadow(cal, frames)
     print(f"calibration: {cal.describe()}")
     options = {}
     if args.threshold is not None:

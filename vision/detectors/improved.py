@@ -42,6 +42,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .shadow import NO_SHADOW, shadow_factor, shadow_params
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
                      interior, covering_lattice, local_form, median_u8, px, rectified_metric,
                      tracer_form)
@@ -50,12 +51,25 @@ __all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "out
            "with_vanishing_line"]
 
 _MAX_RUNS = 64
+
+
+@njit(cache=True, inline="always")
+def _val(frame, axis, fixed, i, tx, ty, sp):
+    """Pixel i of the line, the tracer's attached shadow divided out where a shadow
+    model is given (``shadow.shadow_factor``; the outline centred at (tx, ty))."""
+    v = float(px(frame, axis, fixed, i))
+    if sp[0] == 0.0:
+        return v
+    if axis == 0:
+        return v / shadow_factor(float(i), float(fixed), tx, ty, sp)
+    return v / shadow_factor(float(fixed), float(i), tx, ty, sp)
+
 _MAX_CANDIDATES = 8
 _CHI2_2DOF_99 = 9.21  # the 99 % quantile of chi^2 with 2 degrees of freedom
 
 
 @njit(cache=True)
-def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
+def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px, tx, ty, sp):
     """Sub-pixel chord of the dark disc on one line.
 
     The line is row ``fixed`` (axis 0, along x) or column ``fixed`` (axis 1,
@@ -113,21 +127,21 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px):
     lim_lo = int(math.ceil(lo + wall_px))
     lim_hi = int(math.floor(hi - wall_px))
     left, left_ok, wl = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi,
-                              a, b)
+                              a, b, tx, ty, sp)
     right, right_ok, wr = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi,
-                                a, b)
+                                a, b, tx, ty, sp)
     return left, right, left_ok, right_ok, wl, wr
 
 
 @njit(cache=True)
-def _crossing(frame, axis, fixed, a, sgn, reach, level):
+def _crossing(frame, axis, fixed, a, sgn, reach, level, tx, ty, sp):
     """Where the profile from a - sgn reach outwards first rises through
     ``level`` (linear between pixel centres); NaN if it does not within 2 reach."""
     i = a - sgn * reach
-    prev = px(frame, axis, fixed, i)
+    prev = _val(frame, axis, fixed, i, tx, ty, sp)
     for k in range(2 * reach + 1):
         i += sgn
-        v = px(frame, axis, fixed, i)
+        v = _val(frame, axis, fixed, i, tx, ty, sp)
         if v >= level and prev < level:
             return (i - sgn) + sgn * (level - prev) / (v - prev)
         prev = v
@@ -136,7 +150,7 @@ def _crossing(frame, axis, fixed, a, sgn, reach, level):
 
 @njit(cache=True)
 def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
-                 run_a, run_b):
+                 run_a, run_b, tx, ty, sp):
     """(m, var): half-width m of the edge window from the edge's own blur (0 = no
     room) and var, the located end's variance along the line in units of
     noise^2 / contrast^2: 2 for a sharp edge (two pixels' area), 2 pi s^2 for
@@ -157,20 +171,20 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
         mm -= 1
     if mm < 1:
         return 0, 0.0
-    bg = 0.5 * (px(frame, axis, fixed, a + sgn * (mm + 1))
-                + px(frame, axis, fixed, a + sgn * (mm + 2)))
+    bg = 0.5 * (_val(frame, axis, fixed, a + sgn * (mm + 1), tx, ty, sp)
+                + _val(frame, axis, fixed, a + sgn * (mm + 2), tx, ty, sp))
     dark = dark_run
     i1 = a - sgn * mm
     i2 = a - sgn * (mm + 1)
     if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
-        v1 = px(frame, axis, fixed, i1)
-        v2 = px(frame, axis, fixed, i2)
+        v1 = _val(frame, axis, fixed, i1, tx, ty, sp)
+        v2 = _val(frame, axis, fixed, i2, tx, ty, sp)
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0:
         return 0, 0.0
-    x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark))
-    x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark))
+    x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark), tx, ty, sp)
+    x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark), tx, ty, sp)
     if not (math.isfinite(x25) and math.isfinite(x75)):
         return mm, 2.0 * mm
     w = abs(x75 - x25)
@@ -185,7 +199,8 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
 
 
 @njit(cache=True)
-def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b):
+def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b,
+          tx, ty, sp):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
     the side ``sgn`` (-1: below a, +1: above a).
 
@@ -204,7 +219,7 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     contrast^2.
     """
     m, var = _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
-                          lim_hi, run_a, run_b)
+                          lim_hi, run_a, run_b, tx, ty, sp)
     if m < 1:
         return NAN, False, 0.0
     # the wall's edge is blurred as much as this one: the floor pixel keeps m px from it
@@ -216,14 +231,14 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     # farther out reads it lighter than at the edge (the half level too high, the point
     # outwards): on the held-out high-light setup the average of two pixels gave 0.070 px
     # RMS, this one 0.058.
-    bg = float(px(frame, axis, fixed, a + sgn * (m + 1)))
+    bg = _val(frame, axis, fixed, a + sgn * (m + 1), tx, ty, sp)
     # the tracer's level just inside the window
     i1 = a - sgn * m
     i2 = a - sgn * (m + 1)
     dark = dark_run
     if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
-        v1 = px(frame, axis, fixed, i1)
-        v2 = px(frame, axis, fixed, i2)
+        v1 = _val(frame, axis, fixed, i1, tx, ty, sp)
+        v2 = _val(frame, axis, fixed, i2, tx, ty, sp)
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0 or bg < threshold:
@@ -234,7 +249,7 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     if m > 1:
         # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
         # blind to the blur's tails that a finite window cuts)
-        x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark))
+        x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark), tx, ty, sp)
         if x != x:
             return NAN, False, 0.0
         return x, True, wgt
@@ -242,10 +257,10 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     cov = 0.0
     if sgn < 0:
         for i in range(a - m, a + m):
-            cov += (bg - px(frame, axis, fixed, i)) * inv
+            cov += (bg - _val(frame, axis, fixed, i, tx, ty, sp)) * inv
         return (a + m - 0.5) - cov, True, wgt
     for i in range(a - m + 1, a + m + 1):
-        cov += (bg - px(frame, axis, fixed, i)) * inv
+        cov += (bg - _val(frame, axis, fixed, i, tx, ty, sp)) * inv
     return (a - m + 0.5) + cov, True, wgt
 
 
@@ -297,7 +312,7 @@ _MAX_POINTS = 128  # 2 axes x 29 lines x 2 ends
 
 @njit(cache=True)
 def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-                 n_lines, span, wall_px, pts):
+                 n_lines, span, wall_px, pts, sp):
     """Sub-pixel points of the tracer's outline on rows and columns about (x0, y0).
 
     Lines at integer offsets within +-span r of (x0, y0) (at most ``n_lines``
@@ -337,7 +352,7 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
             cs0 = _cos_to_line(axis, off - hc, d, n11, n12, n22)
             cs1 = _cos_to_line(axis, off + hc, d, n11, n12, n22)
             left, right, lok, rok, wl, wr = _chord(frame, axis, fixed, lo, hi, c_along + off,
-                                                   r, threshold, m_line, wall_px)
+                                                   r, threshold, m_line, wall_px, x0, y0, sp)
             if lok and rok and right - left < 0.3 * hc:
                 continue  # a sliver, not the disc
             for e in range(2):
@@ -533,7 +548,7 @@ def _variance_weights(pts, n, keep, cxf, cyf, rho, n11, n12, n22, r, wts):
 
 @njit(cache=True)
 def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-            n_lines, span, reject_px, wall_px, persp):
+            n_lines, span, reject_px, wall_px, persp, sp):
     """Sub-pixel centre from the outline's edge points about (x0, y0); (x, y, ok).
 
     Twice: edge points on rows and columns through the current centre, then
@@ -550,7 +565,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
             n11, n12, n22 = local_form(x0, y0, persp[0], persp[1], persp[2], persp[3],
                                        persp[4], persp[5], det_n)
         n = _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m,
-                         n_lines, span, wall_px, pts)
+                         n_lines, span, wall_px, pts, sp)
         if n < 6:
             return NAN, NAN, False
         xn, yn, rho, used = _fit_outline(pts, n, x0, y0, n11, n12, n22, r, reject_px, keep)
@@ -567,7 +582,7 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
 
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
-                     threshold_in, m, n_lines, span, reject_px, wall_px, persp):
+                     threshold_in, m, n_lines, span, reject_px, wall_px, persp, sp):
     bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
@@ -613,7 +628,7 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     n_ok = 0
     for c in range(nc):
         x, y, ok = _refine(frame, cand[c, 0], cand[c, 1], cx, cy, m11, m12, m22, n11, n12, n22,
-                           r, threshold, m, n_lines, span, reject_px, wall_px, persp)
+                           r, threshold, m, n_lines, span, reject_px, wall_px, persp, sp)
         if not ok:
             continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
@@ -650,15 +665,27 @@ _NO_PERSPECTIVE = np.zeros(6)
 
 
 @functools.lru_cache(maxsize=16)
+def _shadow(calibration, shadow):
+    from .shadow import ShadowModel
+
+    return shadow_params(calibration, ShadowModel(*shadow))
+
+
+@functools.lru_cache(maxsize=16)
 def _perspective(calibration, vanishing_line):
     return np.array(rectified_metric(calibration, vanishing_line))
 
 
 def improved_status(frame, calibration, threshold: float | None = None, edge_halfwidth: int = 2,
                     n_lines: int = 29, span: float = 0.75, margin_px: float = 1.0,
-                    reject_px: float = 0.15, wall_px: float = 0.0, vanishing_line=None):
+                    reject_px: float = 0.15, wall_px: float = 0.0, vanishing_line=None,
+                    shadow=None):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
+    if shadow is None:
+        # a calibration that has measured the tracer's attached shadow carries it
+        shadow = getattr(calibration, "shadow", None)
+    sp = NO_SHADOW if shadow is None else _shadow(calibration, tuple(float(v) for v in shadow))
     if vanishing_line is None:
         # a calibration that has found the floor's vanishing line carries it
         vanishing_line = getattr(calibration, "vanishing_line", None)
@@ -671,13 +698,14 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
     return _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                             -1.0 if threshold is None else float(threshold),
                             int(edge_halfwidth), int(n_lines), float(span),
-                            float(reject_px), float(wall_px), persp)
+                            float(reject_px), float(wall_px), persp, sp)
 
 
 def detect_improved(frame: np.ndarray, calibration, threshold: float | None = None,
                     edge_halfwidth: int = 2, n_lines: int = 29, span: float = 0.75,
                     margin_px: float = 1.0, reject_px: float = 0.15,
-                    wall_px: float = 0.0, vanishing_line=None) -> tuple[float, float]:
+                    wall_px: float = 0.0, vanishing_line=None,
+                    shadow=None) -> tuple[float, float]:
     """Sub-pixel outline-fit detector (see the module docstring).
 
     Parameters
@@ -710,13 +738,19 @@ def detect_improved(frame: np.ndarray, calibration, threshold: float | None = No
         rim's shape everywhere (exact for a camera looking straight down).
         The rim's ellipse alone does not fix the line; on the corpus' tilted
         setup the rim's shape is up to 0.078 px off the outline at the wall.
+    shadow : ShadowModel (six numbers) or None
+        The tracer's attached shadow (``shadow.estimate_shadow``: the light's
+        direction, the penumbra): every pixel an edge's levels and crossing
+        are read from is divided by the shadow's factor there, so that a
+        shadow's edge inside the blur does not move the edge point. None: the
+        calibration's ``shadow`` attribute if it has one, else none.
 
     Returns
     -------
     (x, y) px, or (NaN, NaN) when there is no tracer or two candidates.
     """
     x, y, _ = improved_status(frame, calibration, threshold, edge_halfwidth, n_lines, span,
-                              margin_px, reject_px, wall_px, vanishing_line)
+                              margin_px, reject_px, wall_px, vanishing_line, shadow)
     return x, y
 
 
@@ -780,7 +814,7 @@ def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
             continue
         bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
         n = _edge_points(frame, x, y, cx, cy, m11, m12, m22, n11, n12, n22, r, 0.5 * bg, 2,
-                         n_lines, span, 0.0, pts)
+                         n_lines, span, 0.0, pts, NO_SHADOW)
         ang = np.arctan2(pts[:n, 1] - y, pts[:n, 0] - x)
         sectors = np.bincount(((ang + np.pi) / (np.pi / 6)).astype(int) % 12, minlength=12)
         if n < 24 or sectors.min() < 2:
