@@ -31,7 +31,9 @@ def _exact_shadow_direction(cam, cal):
 def test_light_direction_measured_from_the_tracers_shadow(setup):
     """From 36 noisy frames the light's azimuth and elevation are the corpus' exact ones
     within 3 degrees (measured on seeds 0-1, 28 frames: azimuth within 1.5, elevation
-    within 0.6 degrees on these setups)."""
+    within 0.6 degrees on these setups), and the wall's shadow band is as wide as the
+    wall's height times cot(elevation) within 10 % and as deep within 0.05 (measured
+    0.4-1.8 % and 0.004 on seed 0)."""
     from vision.detectors.shadow import estimate_shadow
 
     cam = C.SETUPS[setup].with_(**C.EFFECTS["noise"])
@@ -45,6 +47,10 @@ def test_light_direction_measured_from_the_tracers_shadow(setup):
     assert abs(d_az) < 3.0
     assert abs(math.degrees(model.elevation_rad) - cam.light_elevation_deg) < 3.0
     assert 0.5 * cam.shadow_depth < model.depth < 1.2 * cam.shadow_depth
+    band = (cam.wall_height_mm / math.tan(math.radians(cam.light_elevation_deg))
+            * cam.px_per_mm)
+    assert abs(model.band_px / band - 1) < 0.10
+    assert abs(model.band_depth - cam.wall_shadow_depth) < 0.05
 
 
 def test_shadow_model_takes_the_high_lights_bias_out():
@@ -98,7 +104,11 @@ def test_shadow_survives_save_and_load_and_a_bad_one_is_refused(tmp_path):
     assert back.shadow == cal.shadow
     hash(back)   # still usable as a cache key
     assert "elevation 68.8 deg" in back.describe()
+    with_band = Calibration(120.0, 110.0, 2.1, 105.0,
+                            shadow=(2.9, 1.2, 0.15, 0.8, 0.006, 0.05, 8.0, 0.3, 0.9))
+    assert Calibration.load(with_band.save(path) or path).shadow == with_band.shadow
     for bad in [(2.9, 1.2, 0.15), (2.9, 2.0, 0.15, 0.8, 0.0, 0.0),
+                (2.9, 1.2, 0.15, 0.8, 0.0, 0.0, 8.0, 1.3, 0.9),
                 (2.9, 1.2, 1.5, 0.8, 0.0, 0.0), (2.9, 1.2, 0.15, float("nan"), 0.0, 0.0)]:
         with pytest.raises(ValueError, match="shadow"):
             Calibration(120.0, 110.0, 2.1, 105.0, shadow=bad)

@@ -115,11 +115,13 @@ class Calibration:
             object.__setattr__(self, "vanishing_line", line)
         if self.shadow is not None:
             sh = tuple(float(v) for v in np.ravel(self.shadow))
-            if len(sh) != 6 or not all(math.isfinite(v) for v in sh) or not (
-                    0.0 < sh[1] < math.pi / 2 and 0.0 <= sh[2] < 1.0 and sh[3] > 0.0):
+            if len(sh) not in (6, 9) or not all(math.isfinite(v) for v in sh) or not (
+                    0.0 < sh[1] < math.pi / 2 and 0.0 <= sh[2] < 1.0 and sh[3] > 0.0) or (
+                    len(sh) == 9 and not (sh[6] >= 0.0 and 0.0 <= sh[7] < 1.0 and sh[8] > 0.0)):
                 raise ValueError(f"Calibration.shadow = {self.shadow!r}; allowed: None or six "
-                                 "finite numbers (azimuth rad, elevation 0 .. pi/2 rad, depth "
-                                 "0 .. 1, width px > 0, parallax, rms)")
+                                 "or nine finite numbers (azimuth rad, elevation 0 .. pi/2 rad, "
+                                 "depth 0 .. 1, width px > 0, parallax, rms; the wall's band: "
+                                 "width px >= 0, depth 0 .. 1, penumbra px > 0)")
             object.__setattr__(self, "shadow", sh)
 
     @property

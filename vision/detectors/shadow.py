@@ -18,18 +18,25 @@ normal distribution (a penumbra blurred by the optics); the ellipse drawn in
 floor px (the calibration's affine map undone), its contact point the
 outline's centre moved towards the nadir (taken at the dish's centre) by the
 parallax kappa = r / (camera's height). Six numbers, common to every frame
-of a clip (one light, one camera): ``ShadowModel``. They are measured
-(``estimate_shadow``) from the tracer's own shadow in the frames where it
-lies free on the floor: each frame divided by the clip's median frame (the
-empty floor: the tracer moves, the wall's shadow, vignetting and dust do
-not) leaves the shadow's factor, fitted with the tracer's blurred edge.
+of a clip (one light, one camera), and three for the wall's band
+(``ShadowModel``). They are measured (``estimate_shadow``) from the tracer's
+own shadow in the frames where it lies free on the floor: each frame divided
+by the clip's median frame (the empty floor: the tracer moves, the wall's
+shadow, vignetting and dust do not) leaves the shadow's factor, fitted with
+the tracer's blurred edge. The wall's shadow on the floor (a band inside the
+rim on the light's side, as wide as the wall's height times cot(elevation)
+where the light faces the wall square) is fitted, with the light's azimuth
+just found, to the median frame near the rim (``_fit_band``) and divided out
+the same way: where the tracer lies against the wall its edges cross the
+band's edge.
 
 Public API
 ----------
-ShadowModel                        the six numbers (a tuple: calibrations hash)
+ShadowModel                        the nine numbers (a tuple: calibrations hash)
 estimate_shadow(frames, calibration) -> ShadowModel or None
-shadow_params(calibration, model) -> (9,) array the detector's kernel reads
-shadow_factor(x, y, cx0, cy0, params) -> S at image point (x, y) (numba)
+shadow_params(calibration, model) -> (18,) array the detector's kernel reads
+shadow_factor(x, y, tx, ty, params) -> S at image point (x, y) (numba)
+with_shadow(calibration, frames) -> the calibration with the model attached
 """
 
 from __future__ import annotations
@@ -59,6 +66,10 @@ class ShadowModel(NamedTuple):
     parallax : the contact point's shift towards the nadir per px of distance
         from it (r / the camera's height)
     rms : the fit's residual rms (fraction of the floor's level)
+    band_px, band_depth, band_width_px : the wall's shadow on the floor: a band
+        inside the rim on the light's side, band_px cos(angle from the light)
+        wide (the wall's height times cot(elevation), floor px), its
+        darkening and its penumbra's sigma (0, 0, 1: none found)
     """
 
     azimuth_rad: float
@@ -67,6 +78,9 @@ class ShadowModel(NamedTuple):
     width_px: float
     parallax: float
     rms: float
+    band_px: float = 0.0
+    band_depth: float = 0.0
+    band_width_px: float = 1.0
 
 
 def _floor_metric(cal):
@@ -77,18 +91,22 @@ def _floor_metric(cal):
 
 
 def shadow_params(cal, model: ShadowModel) -> np.ndarray:
-    """(14,) array for ``shadow_factor``:
-    [1, nadir x, y, M11, M12, M22, u x, y, r px, cot(el), sin(el), depth, width px, parallax].
+    """(18,) array for ``shadow_factor``:
+    [1, nadir x, y, M11, M12, M22, u x, y, r px, cot(el), sin(el), depth, width px, parallax,
+    dish radius px, band px, band depth, band width px] (the nadir taken at the dish's
+    centre).
     """
     m = _floor_metric(cal)
     el = model.elevation_rad
     return np.array([1.0, cal.cx, cal.cy, m[0, 0], m[0, 1], m[1, 1],
                      math.cos(model.azimuth_rad), math.sin(model.azimuth_rad),
                      cal.sphere_radius_px, math.cos(el) / math.sin(el), math.sin(el),
-                     model.depth, model.width_px, model.parallax])
+                     model.depth, model.width_px, model.parallax,
+                     cal.dish_radius_px, model.band_px, model.band_depth,
+                     model.band_width_px])
 
 
-NO_SHADOW = np.zeros(14)
+NO_SHADOW = np.zeros(18)
 
 
 @njit(cache=True)
@@ -112,15 +130,38 @@ def shadow_factor(x, y, tx, ty, sp):
     b = across / r
     d = math.sqrt(a * a + b * b)
     t = (1.0 - d) * r / sp[12]
-    if t < -6.0:
+    out = 1.0
+    if t > -6.0:
+        out = 1.0 - sp[11] * 0.5 * math.erfc(-t / math.sqrt(2.0))
+    if sp[16] > 0.0:
+        out *= _band(x, y, sp)
+    return out
+
+
+@njit(cache=True, inline="always")
+def _band(x, y, sp):
+    """The wall's shadow band's factor at image point (x, y)."""
+    dx = x - sp[1]
+    dy = y - sp[2]
+    fx = sp[3] * dx + sp[4] * dy
+    fy = sp[4] * dx + sp[5] * dy
+    rho = math.sqrt(fx * fx + fy * fy)
+    depth_in = sp[14] - rho
+    if depth_in > sp[15] + 6.0 * sp[17] or rho <= 0.0:
         return 1.0
-    return 1.0 - sp[11] * 0.5 * math.erfc(-t / math.sqrt(2.0))
+    # towards the light: minus the shadow's direction
+    c = -(fx * sp[6] + fy * sp[7]) / rho
+    t = (sp[15] * max(c, 0.0) - depth_in) / sp[17]
+    return 1.0 - sp[16] * 0.5 * math.erfc(-t / math.sqrt(2.0))
 
 
 #: the parallax r / D's prior (mean, sigma): a camera D = 0.5 .. 2 m above 5 mm spheres
 _PARALLAX = (0.006, 0.002)
 #: the ratio's noise per pixel the prior is weighed against (the fits' residual rms, 0.05)
 _NOISE = 0.05
+#: the fit's pixels start this far outside the outline (px): the blurred edge's tail in
+#: the fit fixes the edge's model (starting 1 or 2 px out refused good fits on seeds 0-1)
+_RHO_MIN = -1.0
 
 
 def _model_ratio(par, pts, nadir, mmat, r_s):
@@ -193,7 +234,7 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         ddx, ddy = uu - x, vv - y
         qq = n11 * ddx * ddx + 2 * n12 * ddx * ddy + n22 * ddy * ddy
         rho = (np.sqrt(qq) - 1.0) * r_t
-        ok = (rho >= -1.0) & (np.hypot(ddx, ddy) <= reach)
+        ok = (rho >= _RHO_MIN) & (np.hypot(ddx, ddy) <= reach)
         fl = floor[j0:j1 + 1, i0:i1 + 1]
         ok &= fl > 20.0
         ratio = np.asarray(f[j0:j1 + 1, i0:i1 + 1], float) / np.maximum(fl, 1.0)
@@ -260,8 +301,78 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         # renderer's motion blur; a shadow moved in a way a distant light and a camera
         # above the dish cannot move it): no model
         return None
-    return ShadowModel(float(math.remainder(az, 2 * math.pi)), float(el), float(depth),
-                       float(width), float(kappa), rms)
+    az = float(math.remainder(az, 2 * math.pi))
+    band = _fit_band(floor, calibration, az)
+    return ShadowModel(az, float(el), float(depth), float(width), float(kappa), rms, *band)
+
+
+def _fit_band(floor, cal, az):
+    """(band_px, band_depth, band_width_px) of the wall's shadow on the floor, from the
+    clip's median frame; (0, 0, 1) where none is significant.
+
+    Near the rim, at depth t inside it and at angle psi (floor px), the median frame
+    is fitted with
+
+        P(x, y) (1 - o exp(-t / lam)) (1 - depth Phi((band cos+(psi - psi_light) - t) / width))
+
+    P a quadratic in the image (vignetting), the middle factor the wall's shading of
+    the floor next to it (ambient occlusion; symmetric about the dish), the last the
+    band whose orientation is the light's (``estimate_shadow``'s azimuth).
+    """
+    from scipy.optimize import least_squares
+    from scipy.special import ndtr
+
+    mmat = _floor_metric(cal)
+    R = cal.dish_radius_px
+    h, w = floor.shape
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    dx, dy = u - cal.cx, v - cal.cy
+    fx = mmat[0, 0] * dx + mmat[0, 1] * dy
+    fy = mmat[0, 1] * dx + mmat[1, 1] * dy
+    rho = np.hypot(fx, fy)
+    t = R - rho
+    sel = (t >= 2.5) & (t <= 0.35 * R) & (floor > 20.0)
+    sel[::2, :] = False  # every other row: enough pixels
+    if sel.sum() < 200:
+        return 0.0, 0.0, 1.0
+    t = t[sel]
+    cosl = -(fx[sel] * math.cos(az) + fy[sel] * math.sin(az)) / rho[sel]
+    val = floor[sel].astype(float)
+    xs, ys = (u[sel] - cal.cx) / R, (v[sel] - cal.cy) / R
+    basis = np.column_stack([np.ones_like(xs), xs, ys, xs * xs, xs * ys, ys * ys])
+
+    def shape(par):
+        o, lam, band, depth, width = par
+        return (1.0 - o * np.exp(-t / lam)) * (
+            1.0 - depth * ndtr((band * np.clip(cosl, 0.0, None) - t) / width))
+
+    def resid(par):
+        g = shape(par)
+        a = basis * g[:, None]
+        coef = np.linalg.lstsq(a, val, rcond=None)[0]
+        return (a @ coef - val) / np.median(val)
+
+    lo = [0.0, 0.5, 0.0, 0.0, 0.2]
+    hi = [0.5, 0.2 * R, 0.3 * R, 0.9, 10.0]
+    scan = []
+    for b0 in np.linspace(0.02, 0.28, 14) * R:
+        x0 = [0.1, 5.0, b0, 0.2, 1.0]
+        e = resid(np.array(x0))
+        scan.append((float(e @ e), x0))
+    x0 = min(scan, key=lambda c: c[0])[1]
+    fit = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac")
+    o, lam, band, depth, width = fit.x
+    try:
+        jac = fit.jac
+        s2 = float(fit.fun @ fit.fun) / max(len(fit.fun) - 11, 1)
+        sig_depth = math.sqrt(max((s2 * np.linalg.inv(jac.T @ jac))[3, 3], 0.0))
+    except np.linalg.LinAlgError:
+        return 0.0, 0.0, 1.0
+    on_bound = [band >= 0.999 * hi[2], band <= 1e-3, depth >= 0.999 * hi[3],
+                width <= 1.001 * lo[4], width >= 0.999 * hi[4]]
+    if not (depth > max(3.0 * sig_depth, 0.02)) or any(on_bound):
+        return 0.0, 0.0, 1.0
+    return float(band), float(depth), float(width)
 
 
 def with_shadow(calibration, frames):
