@@ -155,8 +155,9 @@ def _band(x, y, sp):
     return 1.0 - sp[16] * 0.5 * math.erfc(-t / math.sqrt(2.0))
 
 
-#: the parallax r / D's prior (mean, sigma): a camera D = 0.5 .. 2 m above 5 mm spheres
-_PARALLAX = (0.006, 0.002)
+#: the parallax r / D's prior (mean, sigma): a camera D = 0.4 .. 2 m above 4-6 mm spheres
+#: (it trades with the azimuth where few frames are far apart; bound 0 .. 0.03)
+_PARALLAX = (0.006, 0.004)
 #: the ratio's noise per pixel the prior is weighed against (the fits' residual rms, 0.05)
 _NOISE = 0.05
 #: the fit's pixels start this far outside the outline (px): the blurred edge's tail in
@@ -223,10 +224,13 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         x, y, status = improved_status(f, calibration)
         if status != FOUND:
             continue
-        # the whole patch inside the dish (the wall's band, its shading stay out)
         dx0, dy0 = x - cx, y - cy
         q0 = m11 * dx0 * dx0 + 2 * m12 * dx0 * dy0 + m22 * dy0 * dy0
-        if math.sqrt(q0) * (calibration.dish_radius_px - 2.0) + reach > calibration.dish_radius_px - 2.0:
+        # the tracer clear of the wall (its patch's pixels beyond the rim are left out:
+        # requiring the whole patch inside the dish left 3-5 frames of 28 on the corpus'
+        # small setup, whose fits leaned on the parallax's bound)
+        if math.sqrt(q0) * (calibration.dish_radius_px - 2.0) + r_s + 3.0 > (
+                calibration.dish_radius_px - 2.0):
             continue
         i0, i1 = int(max(x - reach, 0)), int(min(x + reach, w - 1))
         j0, j1 = int(max(y - reach, 0)), int(min(y + reach, h - 1))
@@ -236,7 +240,9 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         rho = (np.sqrt(qq) - 1.0) * r_t
         ok = (rho >= _RHO_MIN) & (np.hypot(ddx, ddy) <= reach)
         fl = floor[j0:j1 + 1, i0:i1 + 1]
-        ok &= fl > 20.0
+        # the floor only (the wall's band, static, is in the median frame too: divided out)
+        ex, ey = uu - cx, vv - cy
+        ok &= (fl > 20.0) & (m11 * ex * ex + 2 * m12 * ex * ey + m22 * ey * ey <= 1.0)
         ratio = np.asarray(f[j0:j1 + 1, i0:i1 + 1], float) / np.maximum(fl, 1.0)
         pts.append(np.column_stack([uu[ok], vv[ok], np.full(ok.sum(), x), np.full(ok.sum(), y),
                                     rho[ok]]))
@@ -269,7 +275,7 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         return np.append(gain[idx] * m - vals, prior)
 
     lo = [-np.inf, math.radians(10), 0.0, 0.2, 0.0, -3.0, 0.3, 0.0]
-    hi = [np.inf, math.radians(89), 0.9, 4.0 * r_s, 0.015, 3.0, 4.0, 1.0]
+    hi = [np.inf, math.radians(89), 0.9, 4.0 * r_s, 0.03, 3.0, 4.0, 1.0]
     # the elevation's start from a coarse scan (the cost has local minima in it)
     scan = []
     for el0 in range(15, 90, 5):
