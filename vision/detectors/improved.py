@@ -28,7 +28,13 @@ short lines through the tracer, about 1,000 px), all of them used:
    the tracer's equator with a shape that changes across the image (not the
    rim's): given the floor's vanishing line (``estimate_vanishing_line``, from
    how the outline's shape changes over frames; or the calibration's) the
-   outline is fitted with its local shape (``common.local_form``).
+   outline is fitted with its local shape (``common.local_form``). A light
+   that casts the tracer's shadow a few px beyond its outline puts the
+   shadow's edge inside the edge windows (the floor's level at the rim is
+   not in the image): given the shadow's model (``shadow.estimate_shadow``:
+   the light's direction, the penumbra, the wall's shadow band; or the
+   calibration's ``shadow``) every pixel an edge's levels and crossing are
+   read from is divided by the shadow's factor there (``_val``).
 3. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
