@@ -48,7 +48,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .shadow import NO_SHADOW, shadow_factor, shadow_params
+from .shadow import shadow_factor, shadow_params
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
                      interior, covering_lattice, local_form, median_u8, px, rectified_metric,
                      tracer_form)
@@ -60,22 +60,36 @@ _MAX_RUNS = 64
 
 
 @njit(cache=True, inline="always")
-def _val(frame, axis, fixed, i, tx, ty, sp):
-    """Pixel i of the line, the tracer's attached shadow divided out where a shadow
-    model is given (``shadow.shadow_factor``; the outline centred at (tx, ty))."""
-    v = float(px(frame, axis, fixed, i))
-    if sp[0] == 0.0:
-        return v
-    if axis == 0:
-        return v / shadow_factor(float(i), float(fixed), tx, ty, sp)
-    return v / shadow_factor(float(fixed), float(i), tx, ty, sp)
+def _val(frame, axis, fixed, i, a0, gains):
+    """Pixel i of the line, divided by the tracer's attached shadow where a shadow model
+    is given (``gains``: 1 / ``shadow.shadow_factor`` at pixels a0 - h .. a0 + h, from
+    ``_gains``). Without one (gains None) the branch is pruned when compiled: the pixel
+    as it is, at no cost."""
+    if gains is None:
+        return px(frame, axis, fixed, i)
+    return float(px(frame, axis, fixed, i)) * gains[i - a0 + (gains.shape[0] - 1) // 2]
+
+
+@njit(cache=True)
+def _gains(axis, fixed, a0, half, tx, ty, sp, buf):
+    """1 / S at the pixels a0 - half .. a0 + half of the line (each read of an edge's
+    window uses it: the shadow's factor is computed once a pixel), in ``buf`` (a view
+    of its first 2 half + 1 entries; no allocation per edge)."""
+    g = buf[:2 * half + 1]
+    for k in range(-half, half + 1):
+        if axis == 0:
+            g[k + half] = 1.0 / shadow_factor(float(a0 + k), float(fixed), tx, ty, sp)
+        else:
+            g[k + half] = 1.0 / shadow_factor(float(fixed), float(a0 + k), tx, ty, sp)
+    return g
+
 
 _MAX_CANDIDATES = 8
 _CHI2_2DOF_99 = 9.21  # the 99 % quantile of chi^2 with 2 degrees of freedom
 
 
 @njit(cache=True)
-def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px, tx, ty, sp):
+def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px, tx, ty, sp, buf):
     """Sub-pixel chord of the dark disc on one line.
 
     The line is row ``fixed`` (axis 0, along x) or column ``fixed`` (axis 1,
@@ -133,21 +147,21 @@ def _chord(frame, axis, fixed, lo, hi, c_along, r, threshold, m, wall_px, tx, ty
     lim_lo = int(math.ceil(lo + wall_px))
     lim_hi = int(math.floor(hi - wall_px))
     left, left_ok, wl = _edge(frame, axis, fixed, a, -1, m, dark, threshold, lim_lo, lim_hi,
-                              a, b, tx, ty, sp)
+                              a, b, tx, ty, sp, buf)
     right, right_ok, wr = _edge(frame, axis, fixed, b, 1, m, dark, threshold, lim_lo, lim_hi,
-                                a, b, tx, ty, sp)
+                                a, b, tx, ty, sp, buf)
     return left, right, left_ok, right_ok, wl, wr
 
 
 @njit(cache=True)
-def _crossing(frame, axis, fixed, a, sgn, reach, level, tx, ty, sp):
+def _crossing(frame, axis, fixed, a, sgn, reach, level, gains):
     """Where the profile from a - sgn reach outwards first rises through
     ``level`` (linear between pixel centres); NaN if it does not within 2 reach."""
     i = a - sgn * reach
-    prev = _val(frame, axis, fixed, i, tx, ty, sp)
+    prev = _val(frame, axis, fixed, i, a, gains)
     for k in range(2 * reach + 1):
         i += sgn
-        v = _val(frame, axis, fixed, i, tx, ty, sp)
+        v = _val(frame, axis, fixed, i, a, gains)
         if v >= level and prev < level:
             return (i - sgn) + sgn * (level - prev) / (v - prev)
         prev = v
@@ -156,7 +170,7 @@ def _crossing(frame, axis, fixed, a, sgn, reach, level, tx, ty, sp):
 
 @njit(cache=True)
 def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi,
-                 run_a, run_b, tx, ty, sp):
+                 run_a, run_b, gains):
     """(m, var): half-width m of the edge window from the edge's own blur (0 = no
     room) and var, the located end's variance along the line in units of
     noise^2 / contrast^2: 2 for a sharp edge (two pixels' area), 2 pi s^2 for
@@ -177,20 +191,20 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
         mm -= 1
     if mm < 1:
         return 0, 0.0
-    bg = 0.5 * (_val(frame, axis, fixed, a + sgn * (mm + 1), tx, ty, sp)
-                + _val(frame, axis, fixed, a + sgn * (mm + 2), tx, ty, sp))
+    bg = 0.5 * (_val(frame, axis, fixed, a + sgn * (mm + 1), a, gains)
+                + _val(frame, axis, fixed, a + sgn * (mm + 2), a, gains))
     dark = dark_run
     i1 = a - sgn * mm
     i2 = a - sgn * (mm + 1)
     if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
-        v1 = _val(frame, axis, fixed, i1, tx, ty, sp)
-        v2 = _val(frame, axis, fixed, i2, tx, ty, sp)
+        v1 = _val(frame, axis, fixed, i1, a, gains)
+        v2 = _val(frame, axis, fixed, i2, a, gains)
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0:
         return 0, 0.0
-    x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark), tx, ty, sp)
-    x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark), tx, ty, sp)
+    x25 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.25 * (bg - dark), gains)
+    x75 = _crossing(frame, axis, fixed, a, sgn, mm, dark + 0.75 * (bg - dark), gains)
     if not (math.isfinite(x25) and math.isfinite(x75)):
         return mm, 2.0 * mm
     w = abs(x75 - x25)
@@ -206,7 +220,7 @@ def _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
 
 @njit(cache=True)
 def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi, run_a, run_b,
-          tx, ty, sp):
+          tx, ty, sp, buf):
     """Sub-pixel end of a dark run whose last dark pixel is ``a``, the floor on
     the side ``sgn`` (-1: below a, +1: above a).
 
@@ -224,8 +238,12 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     noise's share of the position's variance along the line is noise^2 var /
     contrast^2.
     """
+    if sp is None:
+        gains = None
+    else:
+        gains = _gains(axis, fixed, a, m_max + 3, tx, ty, sp, buf)
     m, var = _blur_window(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo,
-                          lim_hi, run_a, run_b, tx, ty, sp)
+                          lim_hi, run_a, run_b, gains)
     if m < 1:
         return NAN, False, 0.0
     # the wall's edge is blurred as much as this one: the floor pixel keeps m px from it
@@ -237,14 +255,14 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     # farther out reads it lighter than at the edge (the half level too high, the point
     # outwards): on the held-out high-light setup the average of two pixels gave 0.070 px
     # RMS, this one 0.058.
-    bg = _val(frame, axis, fixed, a + sgn * (m + 1), tx, ty, sp)
+    bg = float(_val(frame, axis, fixed, a + sgn * (m + 1), a, gains))
     # the tracer's level just inside the window
     i1 = a - sgn * m
     i2 = a - sgn * (m + 1)
     dark = dark_run
     if run_a <= min(i1, i2) and max(i1, i2) <= run_b:
-        v1 = _val(frame, axis, fixed, i1, tx, ty, sp)
-        v2 = _val(frame, axis, fixed, i2, tx, ty, sp)
+        v1 = _val(frame, axis, fixed, i1, a, gains)
+        v2 = _val(frame, axis, fixed, i2, a, gains)
         if v1 < threshold and v2 < threshold:
             dark = 0.5 * (v1 + v2)
     if bg - dark < 10.0 or bg < threshold:
@@ -255,7 +273,7 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     if m > 1:
         # a blurred edge: the half-level crossing (unbiased for a symmetric blur, and
         # blind to the blur's tails that a finite window cuts)
-        x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark), tx, ty, sp)
+        x = _crossing(frame, axis, fixed, a, sgn, m, 0.5 * (bg + dark), gains)
         if x != x:
             return NAN, False, 0.0
         return x, True, wgt
@@ -263,10 +281,10 @@ def _edge(frame, axis, fixed, a, sgn, m_max, dark_run, threshold, lim_lo, lim_hi
     cov = 0.0
     if sgn < 0:
         for i in range(a - m, a + m):
-            cov += (bg - _val(frame, axis, fixed, i, tx, ty, sp)) * inv
+            cov += (bg - _val(frame, axis, fixed, i, a, gains)) * inv
         return (a + m - 0.5) - cov, True, wgt
     for i in range(a - m + 1, a + m + 1):
-        cov += (bg - _val(frame, axis, fixed, i, tx, ty, sp)) * inv
+        cov += (bg - _val(frame, axis, fixed, i, a, gains)) * inv
     return (a - m + 0.5) + cov, True, wgt
 
 
@@ -331,6 +349,11 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
     """
     h, w = frame.shape
     reach = span * r
+    # the shadow's gains of one edge window (m_line + 3 px either side, m_line <= 2 m)
+    if sp is None:
+        buf = None
+    else:
+        buf = np.empty(2 * (2 * m + 4) + 1)
     step = max(1, int(math.ceil(2.0 * reach / max(n_lines - 1, 1))))
     kmax = int(reach / step)
     n = 0
@@ -358,7 +381,8 @@ def _edge_points(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, thresho
             cs0 = _cos_to_line(axis, off - hc, d, n11, n12, n22)
             cs1 = _cos_to_line(axis, off + hc, d, n11, n12, n22)
             left, right, lok, rok, wl, wr = _chord(frame, axis, fixed, lo, hi, c_along + off,
-                                                   r, threshold, m_line, wall_px, x0, y0, sp)
+                                                   r, threshold, m_line, wall_px, x0, y0, sp,
+                                                   buf)
             if lok and rok and right - left < 0.3 * hc:
                 continue  # a sliver, not the disc
             for e in range(2):
@@ -691,7 +715,7 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
     if shadow is None:
         # a calibration that has measured the tracer's attached shadow carries it
         shadow = getattr(calibration, "shadow", None)
-    sp = NO_SHADOW if shadow is None else _shadow(calibration, tuple(float(v) for v in shadow))
+    sp = None if shadow is None else _shadow(calibration, tuple(float(v) for v in shadow))
     if vanishing_line is None:
         # a calibration that has found the floor's vanishing line carries it
         vanishing_line = getattr(calibration, "vanishing_line", None)
@@ -820,7 +844,7 @@ def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
             continue
         bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
         n = _edge_points(frame, x, y, cx, cy, m11, m12, m22, n11, n12, n22, r, 0.5 * bg, 2,
-                         n_lines, span, 0.0, pts, NO_SHADOW)
+                         n_lines, span, 0.0, pts, None)
         ang = np.arctan2(pts[:n, 1] - y, pts[:n, 0] - x)
         sectors = np.bincount(((ang + np.pi) / (np.pi / 6)).astype(int) % 12, minlength=12)
         if n < 24 or sectors.min() < 2:

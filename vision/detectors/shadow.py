@@ -34,7 +34,7 @@ Public API
 ----------
 ShadowModel                        the nine numbers (a tuple: calibrations hash)
 estimate_shadow(frames, calibration) -> ShadowModel or None
-shadow_params(calibration, model) -> (18,) array the detector's kernel reads
+shadow_params(calibration, model) -> (21,) array the detector's kernel reads
 shadow_factor(x, y, tx, ty, params) -> S at image point (x, y) (numba)
 with_shadow(calibration, frames) -> the calibration with the model attached
 """
@@ -91,22 +91,29 @@ def _floor_metric(cal):
 
 
 def shadow_params(cal, model: ShadowModel) -> np.ndarray:
-    """(18,) array for ``shadow_factor``:
+    """(21,) array for ``shadow_factor``:
     [1, nadir x, y, M11, M12, M22, u x, y, r px, cot(el), sin(el), depth, width px, parallax,
-    dish radius px, band px, band depth, band width px] (the nadir taken at the dish's
-    centre).
+    dish radius px, band px, band depth, band width px, three squared limits beyond
+    which the profiles are flat] (the nadir taken at the dish's centre).
     """
     m = _floor_metric(cal)
     el = model.elevation_rad
+    r = cal.sphere_radius_px
+    # where the normal profiles are within erfc(4 / sqrt 2) / 2 = 3e-5 of their ends (a
+    # 0.3 deep shadow: 2e-3 grey on a floor of 200): the squared ellipse norm and squared
+    # floor radius beyond which no erfc is needed
+    lo = max(1.0 - 4.0 * model.width_px / r, 0.0)
+    hi = 1.0 + 4.0 * model.width_px / r
+    band_in = max(cal.dish_radius_px - model.band_px - 4.0 * model.band_width_px, 0.0)
     return np.array([1.0, cal.cx, cal.cy, m[0, 0], m[0, 1], m[1, 1],
                      math.cos(model.azimuth_rad), math.sin(model.azimuth_rad),
-                     cal.sphere_radius_px, math.cos(el) / math.sin(el), math.sin(el),
+                     r, math.cos(el) / math.sin(el), math.sin(el),
                      model.depth, model.width_px, model.parallax,
                      cal.dish_radius_px, model.band_px, model.band_depth,
-                     model.band_width_px])
+                     model.band_width_px, lo * lo, hi * hi, band_in * band_in])
 
 
-NO_SHADOW = np.zeros(18)
+NO_SHADOW = np.zeros(21)
 
 
 @njit(cache=True)
@@ -128,10 +135,13 @@ def shadow_factor(x, y, tx, ty, sp):
     across = -fx * sp[7] + fy * sp[6]
     a = along * sp[10] / r
     b = across / r
-    d = math.sqrt(a * a + b * b)
-    t = (1.0 - d) * r / sp[12]
-    out = 1.0
-    if t > -6.0:
+    d2 = a * a + b * b
+    if d2 >= sp[19]:
+        out = 1.0
+    elif d2 <= sp[18]:
+        out = 1.0 - sp[11]
+    else:
+        t = (1.0 - math.sqrt(d2)) * r / sp[12]
         out = 1.0 - sp[11] * 0.5 * math.erfc(-t / math.sqrt(2.0))
     if sp[16] > 0.0:
         out *= _band(x, y, sp)
@@ -145,10 +155,11 @@ def _band(x, y, sp):
     dy = y - sp[2]
     fx = sp[3] * dx + sp[4] * dy
     fy = sp[4] * dx + sp[5] * dy
-    rho = math.sqrt(fx * fx + fy * fy)
-    depth_in = sp[14] - rho
-    if depth_in > sp[15] + 6.0 * sp[17] or rho <= 0.0:
+    rho2 = fx * fx + fy * fy
+    if rho2 <= sp[20] or rho2 <= 0.0:
         return 1.0
+    rho = math.sqrt(rho2)
+    depth_in = sp[14] - rho
     # towards the light: minus the shadow's direction
     c = -(fx * sp[6] + fy * sp[7]) / rho
     t = (sp[15] * max(c, 0.0) - depth_in) / sp[17]
