@@ -322,6 +322,9 @@ def _c7_earlier(df, pv):
                            & (np.nan_to_num(hi["ring_contrast"], nan=1.0) < p["max_contrast"])))
     e78 = float(df.loc[df["N"] == p["frozen_n"], "ekin"].iloc[0])
     frac = e78 / float(df["ekin"].max())
+    if not np.isfinite(frac):
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no ensemble E_kin at N = {p['frozen_n']} (or none at all) to compare")
     low = df[df["N"] <= 40]
     found = ("N > %d: rings %s, trough/peak %s; N ≤ 40: rings %s; E_kin(%d)/max = %.2f. "
              "Hypocycloid paths: see Fig. 5 (not a number)" % (
@@ -333,19 +336,26 @@ def _c7_earlier(df, pv):
                  "trough/peak", AGREES if ok else DISAGREES, found)
 
 
-def _c8_earlier(df, pv):
+def _c8_fit(df, p, paper):
+    """E_kin(N)'s three-segment fit, or the NOT_TESTED claim C8 when there is none."""
     from analysis import phase_boundaries
 
-    p = _earlier(pv, "C8")
-    paper = "dE/dN: 0 → > 0 → ≤ 0"
     if len(df) < 9:
         return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"{len(df)} N: a 3-segment fit needs at least 9")
     try:
-        pb = phase_boundaries(df, "ekin", "ekin_err")
+        return phase_boundaries(df, "ekin", "ekin_err")
     except ValueError as exc:
         return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"fit failed: {exc}")
+
+
+def _c8_earlier(df, pv):
+    p = _earlier(pv, "C8")
+    paper = "dE/dN: 0 → > 0 → ≤ 0"
+    pb = _c8_fit(df, p, paper)
+    if isinstance(pb, Claim):
+        return pb
     s, se = pb.slopes * 1e6, pb.slopes_err * 1e6
     found = (f"breakpoints N = {pb.boundaries[0]:.1f} ± {pb.boundaries_err[0]:.1f} and "
              f"{pb.boundaries[1]:.1f} ± {pb.boundaries_err[1]:.1f}; slopes "
@@ -359,10 +369,12 @@ def _c8_earlier(df, pv):
 def _c9(df, pv):
     p = pv["C9"]
     paper = f"E_kin^tracer > E_kin for ≥ {100 * p['min_fraction']:.0f} % of N"
-    d = df[np.isfinite(df.get("ekin_tracer", pd.Series(dtype=float)))] if "ekin_tracer" in df else df.iloc[0:0]
+    # only the N with both sides: a missing value is no evidence either way
+    d = (df[np.isfinite(df["ekin_tracer"]) & np.isfinite(df["ekin"])]
+         if "ekin_tracer" in df and "ekin" in df else df.iloc[0:0])
     if len(d) == 0:
         return Claim("C9", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     "no camera-side E_kin")
+                     "no N with both the camera-side and the ensemble E_kin")
     above = (d["ekin_tracer"] > d["ekin"]).to_numpy()
     frac = float(above.mean())
     ratio = (d["ekin_tracer"] / d["ekin"]).to_numpy(float)
@@ -554,6 +566,9 @@ def _c7(df, pv):
     outer_first = bool(np.all(np.diff(f_formed) >= 0)) if k_rings else False
     e78 = float(df.loc[df["N"] == p["frozen_n"], "ekin"].iloc[0])
     frac = e78 / float(df["ekin"].max())
+    if not np.isfinite(frac):
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no ensemble E_kin at N = {p['frozen_n']} (or none at all) to compare")
     ok = ok_all and outer_first and frac < p["frozen_ekin_fraction"]
     parts = [f"ring {k + 1} ({1e3 * float(np.nanmedian(df[f'ring{k + 1}_r_m'])):.0f} mm): "
              + (f"N = {form[k]:g}" if np.isfinite(form[k]) else "not formed")
@@ -585,18 +600,11 @@ def _c7(df, pv):
 
 
 def _c8(df, pv):
-    from analysis import phase_boundaries
-
     p = pv["C8"]
     paper = (f"dE/dN: 0 (|slope| ≤ {p['flat_fraction']:g} × the other phases' or 2σ) → > 0 → ≤ 0")
-    if len(df) < 9:
-        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     f"{len(df)} N: a 3-segment fit needs at least 9")
-    try:
-        pb = phase_boundaries(df, "ekin", "ekin_err")
-    except ValueError as exc:
-        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     f"fit failed: {exc}")
+    pb = _c8_fit(df, p, paper)
+    if isinstance(pb, Claim):
+        return pb
     s, se = pb.slopes, pb.slopes_err
     scale = max(abs(s[1]), abs(s[2]))
     flat = abs(s[0]) <= 2 * se[0] or abs(s[0]) <= p["flat_fraction"] * scale

@@ -196,3 +196,30 @@ def test_empty_table_is_not_tested():
     assert [c.verdict for c in got[:9]] == [NOT_TESTED] * 9
     tab = claims_table(got)
     assert {"error_used", "earlier_verdict", "changed"} <= set(tab.columns)
+
+
+def test_claims_on_e_kin_are_not_tested_without_the_ensemble_e_kin():
+    # a sweep whose ensemble E_kin is missing (every N failed to record it) is no evidence
+    # against C7's frozen state, C8's phases or C9's tracer excess: not "does not agree"
+    df = agreeing_table()
+    df["ekin"] = np.nan
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    for cid in ("C7", "C8", "C9"):
+        assert got[cid].verdict == NOT_TESTED, (cid, got[cid].found)
+    assert got["C1"].verdict == AGREES
+    # one N without it: C9 counts the others
+    df = agreeing_table()
+    df.loc[df["N"] == 40, "ekin"] = np.nan
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C9"].verdict == AGREES and f"of {len(df) - 1} N" in got["C9"].found
+
+
+def test_c8_is_not_tested_on_too_few_n_nor_on_a_failed_fit():
+    few = agreeing_table().iloc[:8]
+    got = {c.id: c for c in check_claims(few, Scene(), restitution=E_RESTITUTION)}
+    assert got["C8"].verdict == NOT_TESTED and "at least 9" in got["C8"].found
+    assert got["C8"].earlier_verdict == NOT_TESTED
+    flat = agreeing_table()
+    flat["ekin"] = np.nan      # no E_kin to fit: the fit refuses
+    got = {c.id: c for c in check_claims(flat, Scene(), restitution=E_RESTITUTION)}
+    assert got["C8"].verdict == NOT_TESTED and "fit failed" in got["C8"].found, got["C8"].found
