@@ -304,9 +304,12 @@ def _columns(results, y, yerr):
     if ee is not None:
         # a zero or NaN error bar (e.g. a frozen cluster) would get infinite weight
         bad = ~(np.isfinite(ee) & (ee > 0))
-        if bad.any():
-            floor = np.nanmedian(np.where(bad, np.nan, ee)) if (~bad).any() else 1.0
-            ee = np.where(bad, floor, ee)
+        if bad.all():
+            # no error bar at all: an unweighted fit, its errors from the scatter
+            # (a made-up floor would set the errors' scale, and with it the verdicts)
+            ee = None
+        elif bad.any():
+            ee = np.where(bad, np.nanmedian(np.where(bad, np.nan, ee)), ee)
     return x, yy, ee
 
 

@@ -154,11 +154,13 @@ def _c1(df, pv):
 
     p = pv["C1"]
     paper = f"sign change at N = {p['sign_change_n']:g} (± {p['tolerance_n']:g})"
+    # only the N that have an f_cc: a missing value is no evidence either way
+    df = df[np.isfinite(df["fcc"].to_numpy(float))] if "fcc" in df else df.iloc[0:0]
     pos = (df["fcc"] > 0).any() if "fcc" in df else False
     neg = (df["fcc"] < 0).any() if "fcc" in df else False
     if len(df) < 5 or not (pos and neg):
         found = ("f_cc never changes sign over the N run" if len(df) >= 5 else
-                 f"only {len(df)} N: too few for a sign-change fit")
+                 f"only {len(df)} N with an f_cc: too few for a sign-change fit")
         return Claim("C1", p["claim"], p["source"], paper, math.nan, math.nan, "N",
                      NOT_TESTED if len(df) < 5 else DISAGREES, found)
     try:
@@ -298,7 +300,11 @@ def _c6(df, pv, scene=None):
                      "needs N = 1 and N = 3 in the sweep")
     ratio = float(by_n.loc[1, "centre_density_ratio"])
     r1, r3 = float(by_n.loc[1, "r95_m"]), float(by_n.loc[3, "r95_m"])
-    lin = df[(df["N"] >= 3) & (df["N"] <= p["linear_n_max"])]
+    if not np.isfinite([ratio, r1, r3]).all():
+        return Claim("C6", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"missing at N = 1 or 3: centre/peak density {_fmt(ratio)}, r95 "
+                     f"{_fmt(r1)} m (N = 1), {_fmt(r3)} m (N = 3)")
+    lin = df[(df["N"] >= 3) & (df["N"] <= p["linear_n_max"]) & np.isfinite(df["r95_m"])]
     corr = (float(np.corrcoef(lin["N"], lin["r95_m"])[0, 1]) if len(lin) >= 3 else math.nan)
     ok = ratio < p["centre_ratio_max"] and r1 > r3 and (np.isfinite(corr) and corr >= p["linear_r_min"])
     found = (f"N = 1: centre/peak density {ratio:.2f}; r95 = {1e3 * r1:.1f} mm (N = 1), "
@@ -419,6 +425,12 @@ def _c2(df, pv):
     if len(hi) == 0:
         return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"no N > {p['above_n']} in the sweep. " + p["not_tested"])
+    # the per-sphere distribution is the test's yardstick: an N without it is left out
+    hi = hi[np.isfinite(hi["fcc_sphere_q025"]) & np.isfinite(hi["fcc_sphere_q975"])]
+    if len(hi) == 0:
+        return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no per-sphere f_cc distribution at any N > {p['above_n']}. "
+                     + p["not_tested"])
     ft = hi["fcc_tracer"].to_numpy(float)
     et = p["n_sigma"] * np.nan_to_num(hi["fcc_tracer_err"].to_numpy(float))
     q_lo, q_hi = hi["fcc_sphere_q025"].to_numpy(float), hi["fcc_sphere_q975"].to_numpy(float)
@@ -611,10 +623,14 @@ def _c8(df, pv):
     ok = bool(flat and s[1] > 2 * se[1] and s[2] <= 2 * se[2])
     red = pb.fit.chi2 / pb.fit.dof if pb.fit.dof > 0 else math.nan
     diag = ""
+    err = df["ekin_err"].to_numpy(float) if "ekin_err" in df else np.full(len(df), np.nan)
+    if not (np.isfinite(err) & (err > 0)).any():
+        red = math.nan
+        diag = "; no E_kin error bars: an unweighted fit, its errors from the scatter"
     if "ekin_seed_sd" in df and np.isfinite(df["ekin_seed_sd"]).any():
         k = df["n_seeds"].to_numpy(float)
         ratio = (df["ekin_seed_sd"] / (df["ekin_block_err"] * np.sqrt(k))).to_numpy(float)
-        diag = (f"; scatter between seeds / within-run error: median {np.nanmedian(ratio):.1f} "
+        diag += (f"; scatter between seeds / within-run error: median {np.nanmedian(ratio):.1f} "
                 f"(the square ≈ the reduced χ² a fit with within-run errors gets)")
     found = (f"breakpoints N = {pb.boundaries[0]:.1f} ± {pb.boundaries_err[0]:.1f} and "
              f"{pb.boundaries[1]:.1f} ± {pb.boundaries_err[1]:.1f}; slopes "

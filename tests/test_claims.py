@@ -7,6 +7,8 @@ from importlib import resources
 
 import numpy as np
 import pandas as pd
+import warnings
+
 import pytest
 
 from analysis import f_hyp
@@ -223,3 +225,30 @@ def test_c8_is_not_tested_on_too_few_n_nor_on_a_failed_fit():
     flat["ekin"] = np.nan      # no E_kin to fit: the fit refuses
     got = {c.id: c for c in check_claims(flat, Scene(), restitution=E_RESTITUTION)}
     assert got["C8"].verdict == NOT_TESTED and "fit failed" in got["C8"].found, got["C8"].found
+
+
+@pytest.mark.parametrize("column", ["fcc", "fcc_err", "fcc_tracer", "fcc_sphere_q025",
+                                    "fcc_sphere_q975", "ekin", "ekin_err", "ekin_tracer",
+                                    "centre_density_ratio", "r95_m", "fcm"])
+@pytest.mark.parametrize("rows", ["all", 1, 3, 40, 78])
+def test_a_missing_value_never_turns_an_agreeing_sweep_into_a_disagreeing_one(column, rows):
+    # a NaN (an N whose run or estimator gave nothing) is no evidence: the verdict may become
+    # "not tested", never "does not agree"
+    df = agreeing_table()
+    if rows == "all":
+        df[column] = np.nan
+    else:
+        df.loc[df["N"] == rows, column] = np.nan
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        got = check_claims(df, Scene(), restitution=E_RESTITUTION)
+    assert [c.id for c in got if c.verdict == DISAGREES] == []
+
+
+def test_c8_without_error_bars_is_an_unweighted_fit_and_says_so():
+    df = agreeing_table()
+    df["ekin_err"] = np.nan
+    c8 = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}["C8"]
+    assert c8.verdict == AGREES and "unweighted" in c8.found
+    # the breakpoints the table was built with (20, 60), within the scatter's errors
+    assert abs(c8.measured) < 0.05
