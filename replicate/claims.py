@@ -490,6 +490,7 @@ def _c4(df, pv, scene=None):
              "about the running mean")
     col = "fcom_loop" if "fcom_loop" in df else "fcom"
     d = df[np.isfinite(df[col])] if col in df else df.iloc[0:0]
+    missing = sorted(set(df["N"].astype(int)) - set(d["N"].astype(int))) if len(d) else []
     if len(d) == 0:
         return Claim("C4", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
                      "no centre-of-mass frequency")
@@ -521,7 +522,9 @@ def _c4(df, pv, scene=None):
              + (f" ({1e3 * float(hi['com_loop_radius_m'].iloc[0]):.2f} mm at N = "
                 f"{int(hi['N'].iloc[0])}, riding {1e3 * float(hi['com_offset_m'].iloc[0]):.2f} mm "
                 "off-centre)" if len(hi) and "com_offset_m" in hi else "")
-             + (f"; off for N = {', '.join(map(str, bad))}" if len(bad) else "") + n1_text)
+             + (f"; off for N = {', '.join(map(str, bad))}" if len(bad) else "")
+             + (f"; not tested at N = {', '.join(map(str, missing))} (no value)" if missing else "")
+             + n1_text)
     return Claim("C4", p["claim"], p["source"], paper, float(vals[k]), float(errs[k]), "Hz",
                  AGREES if len(bad) == 0 else DISAGREES, found,
                  _err_used(rows, "fcom_loop") + "; N = 1 locked state: the state's mean, no error")

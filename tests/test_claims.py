@@ -252,3 +252,10 @@ def test_c8_without_error_bars_is_an_unweighted_fit_and_says_so():
     assert c8.verdict == AGREES and "unweighted" in c8.found
     # the breakpoints the table was built with (20, 60), within the scatter's errors
     assert abs(c8.measured) < 0.05
+
+
+def test_c4_names_the_n_it_could_not_test():
+    df = disagreeing_table()
+    df.loc[df["N"] == 78, "fcom_loop"] = np.nan     # the one N that broke C4
+    c4 = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}["C4"]
+    assert c4.verdict == AGREES and "not tested at N = 78" in c4.found, c4.found
