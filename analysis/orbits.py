@@ -40,7 +40,8 @@ COM_WINDOW_PERIODS = 3
 
 
 def _period_samples(dt: float, drive_frequency: float) -> float:
-    return 1.0 / (drive_frequency * dt)
+    # one frame has no time step (dt NaN): no whole period fits in it
+    return 1.0 / (drive_frequency * dt) if dt > 0 else math.inf
 
 
 @dataclass(frozen=True)
@@ -108,6 +109,9 @@ def com_loop(t, pos, *, drive_frequency: float = DRIVE_FREQUENCY_HZ,
     drive_frequency = _checks.positive(drive_frequency, "drive_frequency")
     if int(window_periods) != window_periods or window_periods < 1:
         raise ValueError(f"window_periods must be an integer >= 1, got {window_periods!r}")
+    if t.size < 2:
+        return ComLoop(Estimate.invalid("centre-of-mass loop: one frame, no time step"),
+                       math.nan, math.nan, math.nan)
     z = pos[:, :, 0].mean(axis=1) + 1j * pos[:, :, 1].mean(axis=1)
     w = int(round(window_periods * _period_samples(dt, drive_frequency)))
     w = max(w, 1)

@@ -35,6 +35,9 @@ import numpy as np
 __all__ = ["PipelineOptions", "PointResult", "run_point", "choose_tracer",
            "EXTRA_COLUMNS", "ring_count", "camera_grid"]
 
+#: Fewest recorded samples a point's analysis works with (velocities by differences).
+MIN_SAMPLES = 2
+
 #: Columns the pipeline adds to :data:`analysis.RESULT_COLUMNS`.
 EXTRA_COLUMNS = [
     "seed", "tracer_index", "tracer_r0_m", "protocol", "integrator", "sim_dt_s", "relax_s",
@@ -195,8 +198,10 @@ def run_point(scene, options: PipelineOptions = PipelineOptions(), *, initial=No
     t_start = time.perf_counter()
     t, pos, vel, omega, final, t_end, steps = _simulate(scene, initial, t0, status)
     t_sim = time.perf_counter() - t_start
-    if t.size == 0:
-        raise ValueError(f"run.record = {scene.run.record} s gives no samples")
+    if t.size < MIN_SAMPLES:
+        raise ValueError(f"run.record = {scene.run.record} s gives {t.size} sample(s); the "
+                         f"analysis needs at least {MIN_SAMPLES} (run.record >= "
+                         f"{MIN_SAMPLES * scene.run.sample_interval:g} s)")
 
     tracer = choose_tracer(pos[0])
     say("render+track")

@@ -165,3 +165,15 @@ def test_orbit_estimators_reject_bad_input():
         path_shape(t, np.zeros((t.size + 1, 2)))
     with pytest.raises(ValueError, match="dish_radius"):
         single_sphere_states(t, np.zeros((t.size, 2)), dish_radius=-1.0)
+
+
+def test_one_frame_has_no_period_but_no_error():
+    # a record of one sample (t = [0]) has no time step: every per-period measure is empty,
+    # not a crash deep inside (int(NaN))
+    t = np.array([0.0])
+    pos = np.array([[[0.01, 0.0, 0.005], [-0.01, 0.0, 0.005]]])
+    loop = com_loop(t, pos)
+    assert not loop.frequency.ok and math.isnan(loop.loop_radius_m)
+    assert path_shape(t, pos[:, 0, :2]).n_periods == 0
+    states = single_sphere_states(t, pos[:, 0, :2], dish_radius=0.05)
+    assert states.locked.size == 0 and math.isnan(states.locked_fraction)

@@ -124,6 +124,10 @@ def test_sweep_arguments_are_checked_before_anything_is_written(tmp_path, capsys
         assert not out.exists(), n
     rc = main(["run", "--n", "2", "--record", "-1", "--out", str(out)])
     one_line_error(capsys, rc, "run.record")
+    for record in ("0", "0.02"):   # no sample, or one: no velocity to take differences of
+        rc = main(["run", "--n", "2", "--record", record, "--out", str(out)])
+        one_line_error(capsys, rc, f"--record {record}", "at least 2 samples")
+        assert not out.exists()
     rc = main(["run", "--n", "2", "--scheduler", "http://x:1", "--out", str(out)])
     one_line_error(capsys, rc, "--scheduler")
     assert not out.exists()

@@ -110,7 +110,7 @@ def build_spec(args):
     from sim import Scene
     from sim.packing import max_spheres
 
-    from replicate.pipeline import PipelineOptions
+    from replicate.pipeline import MIN_SAMPLES, PipelineOptions
     from replicate.sweep import SweepSpec, plan
 
     preset = FULL if args.full else QUICK
@@ -136,6 +136,11 @@ def build_spec(args):
         "run.dt": float(args.dt if args.dt is not None else preset["dt"]),
     }
     base = base.replace(**changes)
+    if base.run.record < MIN_SAMPLES * base.run.sample_interval:
+        raise ValueError(f"--record {base.run.record:g}: a sweep's analysis needs at least "
+                         f"{MIN_SAMPLES} samples; allowed >= "
+                         f"{MIN_SAMPLES * base.run.sample_interval:g} s (run.sample_interval = "
+                         f"{base.run.sample_interval:g} s)")
     if getattr(args, "preset", None):  # the preset's overrides, then the explicit flags again
         from replicate.presets import apply_preset
         explicit = {k: v for k, v in (("run.integrator", args.integrator), ("run.dt", args.dt)) if v}
