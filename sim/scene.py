@@ -178,6 +178,11 @@ class Effects:
             )
 
 
+#: Most steps one run may take (relax + record): at N = 78 (4 µs a step) 11 hours;
+#: beyond it a mistyped dt or time would run for days (or overflow a step count).
+MAX_STEPS = 10**10
+
+
 @dataclass(frozen=True)
 class Run:
     n: int = 10
@@ -213,6 +218,13 @@ class Run:
             raise SceneError(
                 f"run.record = {self.record!r} s is not a multiple of run.sample_interval = "
                 f"{self.sample_interval!r} s"
+            )
+        steps = (self.relax + self.record) / self.dt
+        if steps > MAX_STEPS:
+            raise SceneError(
+                f"run.dt = {self.dt!r} s with run.relax + run.record = "
+                f"{self.relax + self.record:g} s is {steps:.3g} steps; allowed at most "
+                f"{MAX_STEPS:.0e} (about 11 h at N = 78): a larger dt or a shorter run"
             )
 
     @property

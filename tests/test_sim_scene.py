@@ -42,6 +42,9 @@ def test_toml_round_trip_and_digest(tmp_path):
     ({"contact.shear_treatment": "implicit", "contact.slip_response_time": 1e-4},
      r"contact.slip_response_time = 0.0001 s is too short for run.integrator = 'gear6' .* h >= dt / 0.05 = 0.001 s"),
     ({"geometry.bowl_coefficient": 1.0}, r"slope 2aR = 0.1 at the wall: must be <= 0.05"),
+    # a mistyped dt or duration: 1e14 and 2e304 steps would run for ever (or overflow)
+    ({"run.dt": 1e-12}, r"run.dt = 1e-12 s with run.relax \+ run.record = 120 s is 1.2e\+14 steps"),
+    ({"run.record": 1e300}, r"is 2e\+304 steps; allowed at most 1e\+10"),
 ])
 def test_bad_values_are_refused_naming_the_field(fields, message):
     with pytest.raises(SceneError, match=message):
