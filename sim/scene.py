@@ -352,7 +352,9 @@ class Scene:
         prof = bound.profile
         root = math.sqrt(prof.max_overlap)
         k, damping = 1.5 * c.youngs * root, c.gamma_n * root
-        zeta = damping / (2.0 * math.sqrt(k * 0.5 * self.mass))
+        # (only for the message; k m underflows to 0 for values far outside the model)
+        critical = 2.0 * math.sqrt(k * 0.5 * self.mass)
+        zeta = damping / critical if critical > 0 else math.inf
         contact = (
             f"a sphere–sphere impact at {DT_REFERENCE_SPEED:g} m/s (contact.youngs = {c.youngs:g}, "
             f"contact.gamma_n = {c.gamma_n:g}, m = {self.mass * 1e3:.4g} g) reaches an overlap of "

@@ -75,7 +75,7 @@ def test_roughness_needs_a_bottom():
         Scene().replace(**{"effects.bottom": "none"})
 
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 _ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
@@ -88,6 +88,9 @@ _ANY_FLOAT = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
                      "contact.youngs", "contact.gamma_n", "run.dt", "drive.gravity",
                      "drive.amplitude", "drive.frequency", "contact.roughness"]),
     _ANY_FLOAT, min_size=1, max_size=4))
+# found by hypothesis: k m underflows to 0 (a ZeroDivisionError in the refusal's own message)
+@example({"material.density": 7.350336458391719e-172, "contact.youngs": 7.350336458391719e-172,
+          "contact.gamma_n": 0.0})
 def test_any_field_values_build_a_scene_or_are_refused_naming_a_field(fields):
     try:
         scene = Scene().replace(**fields, **{"run.relax": 0.0, "run.record": 0.0,
