@@ -29,7 +29,14 @@ short lines through the tracer, about 1,000 px), all of them used:
    rim's): given the floor's vanishing line (``estimate_vanishing_line``, from
    how the outline's shape changes over frames; or the calibration's) the
    outline is fitted with its local shape (``common.local_form``).
-3. One refined candidate is the tracer; none is a missing tracer; two or more
+3. A refined candidate must be black (half of its central disc below a
+   quarter of the floor's level, ``TRACER_DARKNESS``): a round shadow is not.
+   If the black pixels about it are centred elsewhere, the outline took in a
+   deep shadow beside the tracer and is refined again with the threshold at
+   ``TRACER_DARKNESS``; if nothing is found at half the floor's level, the
+   lattice is read again at that level (a deep shadow may have joined the
+   tracer's runs into one too long for a sphere).
+4. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
 """
@@ -565,6 +572,62 @@ def _refine(frame, x0, y0, cx, cy, m11, m12, m22, n11, n12, n22, r, threshold, m
     return x0, y0, True
 
 
+#: The tracer is black: at least half of its disc (radius r/2 about the fitted centre)
+#: lies below this fraction of the floor's level. Measured: the independent corpus's
+#: tracer 0.10-0.18 of the floor (the disc's median, every setup, clean and defocus);
+#: a white sphere's shadow under one lamp at 55 degrees 0.34 (tools/raytrace_dish.py,
+#: "lamp"), which half the floor's level takes for a tracer.
+TRACER_DARKNESS = 0.25
+
+
+@njit(cache=True)
+def _dark_disc(frame, x, y, r, level):
+    """True if at least half the pixels within r/2 of (x, y) are darker than ``level``."""
+    h, w = frame.shape
+    rr = 0.5 * r
+    count = 0
+    dark = 0
+    for iy in range(max(int(y - rr), 0), min(int(y + rr) + 2, h)):
+        for ix in range(max(int(x - rr), 0), min(int(x + rr) + 2, w)):
+            if (ix - x) ** 2 + (iy - y) ** 2 <= rr * rr:
+                count += 1
+                if frame[iy, ix] < level:
+                    dark += 1
+    return count > 0 and 2 * dark >= count
+
+
+@njit(cache=True)
+def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22):
+    """Where the black blob near (x, y) is centred: the centroid of the pixels darker
+    than ``level`` within r, inside the dish interior (not the rim's dark ring),
+    recentred up to four times (a disc about a wrong centre clips the blob's far side)."""
+    h, w = frame.shape
+    for _ in range(4):
+        x_in = x
+        y_in = y
+        sx = 0.0
+        sy = 0.0
+        count = 0
+        for iy in range(max(int(y - r), 0), min(int(y + r) + 2, h)):
+            for ix in range(max(int(x - r), 0), min(int(x + r) + 2, w)):
+                if (ix - x) ** 2 + (iy - y) ** 2 > r * r or frame[iy, ix] >= level:
+                    continue
+                dx = ix - cx
+                dy = iy - cy
+                if m11 * dx * dx + 2.0 * m12 * dx * dy + m22 * dy * dy > 1.0:
+                    continue
+                sx += ix
+                sy += iy
+                count += 1
+        if count == 0:
+            break
+        x = sx / count
+        y = sy / count
+        if math.hypot(x - x_in, y - y_in) < 0.01 * r:
+            break   # centred (the usual case: one pass)
+    return x, y
+
+
 @njit(cache=True)
 def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                      threshold_in, m, n_lines, span, reject_px, wall_px, persp):
@@ -572,6 +635,26 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
     if bg < 20.0:
         return NAN, NAN, MISSING  # too dark to see a black tracer
     threshold = 0.5 * bg if threshold_in < 0 else threshold_in
+    xs, ys, n_ok = _find(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols, threshold,
+                         bg, m, n_lines, span, reject_px, wall_px, persp)
+    if n_ok == 0 and threshold_in < 0:
+        # Nothing black at half the floor's level: a deep shadow may have joined the
+        # tracer's blob (too long a run), or been all there was. Below the darkest
+        # shadow the tracer stands alone.
+        xs, ys, n_ok = _find(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
+                             TRACER_DARKNESS * bg, bg, m, n_lines, span, reject_px, wall_px,
+                             persp)
+    if n_ok == 0:
+        return NAN, NAN, MISSING
+    if n_ok > 1:
+        return NAN, NAN, AMBIGUOUS
+    return xs, ys, FOUND
+
+
+@njit(cache=True)
+def _find(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols, threshold, bg, m,
+          n_lines, span, reject_px, wall_px, persp):
+    """The tracer-like blobs at one threshold: (x, y) of the last, and how many."""
     diam = 2.0 * r
     runs = np.empty((_MAX_RUNS, 4), np.int64)
     n = _lattice_runs(frame, cx, cy, m11, m12, m22, rows, cols, threshold, int(0.4 * diam),
@@ -606,8 +689,6 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                     nc = _add_candidate(cand, nc, mid, runs[p, 1], lp, diam)
                 else:
                     nc = _add_candidate(cand, nc, runs[p, 1], mid, lp, diam)
-    if nc == 0:
-        return NAN, NAN, MISSING
     xs = NAN
     ys = NAN
     n_ok = 0
@@ -616,16 +697,24 @@ def _improved_kernel(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols,
                            r, threshold, m, n_lines, span, reject_px, wall_px, persp)
         if not ok:
             continue
+        black = TRACER_DARKNESS * bg
+        if not _dark_disc(frame, x, y, r, black):
+            continue  # a round dark blob, but not black: a shadow
+        if threshold > black:
+            bx, by = _black_centroid(frame, x, y, r, black, cx, cy, m11, m12, m22)
+            if math.hypot(bx - x, by - y) > 0.15 * r:
+                # The outline took in a deep shadow (or another dark blob) beside the
+                # tracer, whose black part lies off its centre: refine below the shadow.
+                x, y, ok = _refine(frame, bx, by, cx, cy, m11, m12, m22, n11, n12, n22, r,
+                                   black, m, n_lines, span, reject_px, wall_px, persp)
+                if not (ok and _dark_disc(frame, x, y, r, black)):
+                    continue
         if n_ok > 0 and math.hypot(x - xs, y - ys) <= r:
             continue  # the same blob reached from two candidates
         n_ok += 1
         xs = x
         ys = y
-    if n_ok == 0:
-        return NAN, NAN, MISSING
-    if n_ok > 1:
-        return NAN, NAN, AMBIGUOUS
-    return xs, ys, FOUND
+    return xs, ys, n_ok
 
 
 @njit(cache=True)
