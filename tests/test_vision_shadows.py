@@ -34,7 +34,28 @@ def lamp():
         truth = module.equator_centre(rig, sub[1][index])
         return np.clip(np.rint(img), 0, 255).astype(np.uint8), truth
 
+    frame.module = module
+    frame.rig = rig
     return frame
+
+
+def test_the_dish_ring_is_found_behind_the_walls_deep_shadow(lamp):
+    # The 8 mm wall's shadow lies along the lit side of the floor at a third of its
+    # level, darker than half-way to the ring: its edge was taken for the rim, the centre
+    # 6 px off with a false ellipse (axis ratio 0.96), sigma 0.16 px. Exact: the image of
+    # the floor's edge (rho = R, z = 0). Measured now: (-0.08, +0.03) px.
+    import dataclasses
+
+    module, rig = lamp.module, lamp.rig
+    img = module.render(rig, np.zeros((0, 3)), -1)
+    frame = np.clip(np.rint(cv2.GaussianBlur(img.astype(np.float32), (0, 0), 0.6)), 0,
+                    255).astype(np.uint8)
+    cal = calibrate(frame)
+    rim = module.equator_centre(dataclasses.replace(rig, sphere_radius_mm=rig.dish_radius_mm),
+                                np.zeros(3))
+    assert abs(cal.cx - rim[0]) < 2 * cal.sigma_cx_px and abs(cal.cy - rim[1]) < 2 * cal.sigma_cy_px
+    assert abs(cal.cx - rim[0]) < 0.3 and abs(cal.cy - rim[1]) < 0.3
+    assert cal.axis_ratio > 0.995
 
 
 @pytest.mark.parametrize("k", [0, 2])

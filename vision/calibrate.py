@@ -337,6 +337,22 @@ def _rim_points(img: np.ndarray, n_rays: int = 180) -> _Rim:
             j = jj
         if j <= 0 or j + 1 >= len(g) or prof[k, min(j + reach, len(g) - 1)] >= mid_level:
             continue
+        # Landed on a plateau well above the wall's level: a deep shadow band along the
+        # wall (one lamp), darker than half-way, lies between the floor and the rim.
+        # The rim is the descent from that plateau to the wall.
+        beyond = j + reach
+        if beyond + 2 < len(g) and prof[k, beyond] - wall[k] > 0.25 * (floor[k] - wall[k]):
+            j_min = beyond + int(np.argmin(prof[k, beyond:]))
+            if j_min > beyond + 1:
+                j2 = beyond + int(np.argmax(g[beyond:j_min]))
+                if prof[k, beyond] - prof[k, j_min] > 0.15 * (floor[k] - wall[k]):
+                    j = j2
+                    lo_, hi_ = j, j
+                    while lo_ > 0 and g[lo_ - 1] > 0.5 * g[j]:
+                        lo_ -= 1
+                    while hi_ + 1 < len(g) and g[hi_ + 1] > 0.5 * g[j]:
+                        hi_ += 1
+                    reach = max(int(round(1.5 * (hi_ - lo_ + 1))), int(round(2.0 / step)))
         g0, g1, g2 = g[j - 1], g[j], g[j + 1]
         den = g0 - 2 * g1 + g2
         off = 0.5 * (g0 - g2) / den if den < 0 else 0.0

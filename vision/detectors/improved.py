@@ -597,6 +597,35 @@ def _dark_disc(frame, x, y, r, level):
 
 
 @njit(cache=True)
+def _dark_surround(frame, x, y, radius, level, cx, cy, m11, m12, m22):
+    """True if more than an eighth of the circle of ``radius`` about (x, y), where it
+    lies inside the dish interior, is darker than ``level`` (64 samples, bilinear)."""
+    h, w = frame.shape
+    dark = 0
+    inside = 0
+    for k in range(64):
+        a = 2.0 * math.pi * k / 64
+        sx = x + radius * math.cos(a)
+        sy = y + radius * math.sin(a)
+        dx = sx - cx
+        dy = sy - cy
+        if m11 * dx * dx + 2.0 * m12 * dx * dy + m22 * dy * dy > 1.0:
+            continue
+        ix = int(sx)
+        iy = int(sy)
+        if ix < 0 or iy < 0 or ix + 1 >= w or iy + 1 >= h:
+            continue
+        fx = sx - ix
+        fy = sy - iy
+        v = ((1 - fx) * (1 - fy) * frame[iy, ix] + fx * (1 - fy) * frame[iy, ix + 1]
+             + (1 - fx) * fy * frame[iy + 1, ix] + fx * fy * frame[iy + 1, ix + 1])
+        inside += 1
+        if v < level:
+            dark += 1
+    return 8 * dark > inside
+
+
+@njit(cache=True)
 def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22):
     """Where the black blob near (x, y) is centred: the centroid of the pixels darker
     than ``level`` within r, inside the dish interior (not the rim's dark ring),
@@ -702,9 +731,12 @@ def _find(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols, threshold,
             continue  # a round dark blob, but not black: a shadow
         if threshold > black:
             bx, by = _black_centroid(frame, x, y, r, black, cx, cy, m11, m12, m22)
-            if math.hypot(bx - x, by - y) > 0.15 * r:
+            if (math.hypot(bx - x, by - y) > 0.15 * r
+                    or _dark_surround(frame, x, y, r + 1.5, threshold, cx, cy, m11, m12, m22)):
                 # The outline took in a deep shadow (or another dark blob) beside the
-                # tracer, whose black part lies off its centre: refine below the shadow.
+                # tracer: its black part lies off its centre, or the floor just outside
+                # it is darker than the threshold over an eighth of the way round.
+                # Refine below the shadow.
                 x, y, ok = _refine(frame, bx, by, cx, cy, m11, m12, m22, n11, n12, n22, r,
                                    black, m, n_lines, span, reject_px, wall_px, persp)
                 if not (ok and _dark_disc(frame, x, y, r, black)):
