@@ -31,9 +31,11 @@ short lines through the tracer, about 1,000 px), all of them used:
    outline is fitted with its local shape (``common.local_form``).
 3. A refined candidate must be black (half of its central disc below a
    quarter of the floor's level, ``TRACER_DARKNESS``): a round shadow is not.
-   If the black pixels about it are centred elsewhere, the outline took in a
-   deep shadow beside the tracer and is refined again with the threshold at
-   ``TRACER_DARKNESS``; if nothing is found at half the floor's level, the
+   If the black pixels about it are centred elsewhere, or the floor just
+   outside its outline is below the threshold over an eighth of the way
+   round, the outline took in a deep shadow beside the tracer and is refined
+   again with the threshold at ``TRACER_DARKNESS``; if nothing is found at
+   half the floor's level, the
    lattice is read again at that level (a deep shadow may have joined the
    tracer's runs into one too long for a sphere).
 4. One refined candidate is the tracer; none is a missing tracer; two or more
