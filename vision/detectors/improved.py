@@ -628,19 +628,20 @@ def _dark_surround(frame, x, y, radius, level, cx, cy, m11, m12, m22):
 
 
 @njit(cache=True)
-def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22):
+def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22, passes, stride):
     """Where the black blob near (x, y) is centred: the centroid of the pixels darker
-    than ``level`` within r, inside the dish interior (not the rim's dark ring),
-    recentred up to four times (a disc about a wrong centre clips the blob's far side)."""
+    than ``level`` within r (every ``stride``-th row and column), inside the dish
+    interior (not the rim's dark ring), recentred up to ``passes`` times (a disc about
+    a wrong centre clips the blob's far side)."""
     h, w = frame.shape
-    for _ in range(4):
+    for _ in range(passes):
         x_in = x
         y_in = y
         sx = 0.0
         sy = 0.0
         count = 0
-        for iy in range(max(int(y - r), 0), min(int(y + r) + 2, h)):
-            for ix in range(max(int(x - r), 0), min(int(x + r) + 2, w)):
+        for iy in range(max(int(y - r), 0), min(int(y + r) + 2, h), stride):
+            for ix in range(max(int(x - r), 0), min(int(x + r) + 2, w), stride):
                 if (ix - x) ** 2 + (iy - y) ** 2 > r * r or frame[iy, ix] >= level:
                     continue
                 dx = ix - cx
@@ -655,7 +656,7 @@ def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22):
         x = sx / count
         y = sy / count
         if math.hypot(x - x_in, y - y_in) < 0.01 * r:
-            break   # centred (the usual case: one pass)
+            break   # centred
     return x, y
 
 
@@ -732,9 +733,12 @@ def _find(frame, cx, cy, m11, m12, m22, n11, n12, n22, r, rows, cols, threshold,
         if not _dark_disc(frame, x, y, r, black):
             continue  # a round dark blob, but not black: a shadow
         if threshold > black:
-            bx, by = _black_centroid(frame, x, y, r, black, cx, cy, m11, m12, m22)
-            if (math.hypot(bx - x, by - y) > 0.15 * r
+            # a coarse look first (every other pixel, one pass): the usual tracer is
+            # centred on its black pixels and its surround is floor
+            bx, by = _black_centroid(frame, x, y, r, black, cx, cy, m11, m12, m22, 1, 2)
+            if (math.hypot(bx - x, by - y) > 0.1 * r
                     or _dark_surround(frame, x, y, r + 1.5, threshold, cx, cy, m11, m12, m22)):
+                bx, by = _black_centroid(frame, x, y, r, black, cx, cy, m11, m12, m22, 4, 1)
                 # The outline took in a deep shadow (or another dark blob) beside the
                 # tracer: its black part lies off its centre, or the floor just outside
                 # it is darker than the threshold over an eighth of the way round.
