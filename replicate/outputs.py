@@ -110,6 +110,12 @@ def check_video_output(path, flag: str = "--out") -> Path | None:
 
     if path is None:
         return None
-    if Path(path).suffix.lower() in VIDEO_SUFFIXES:
+    suffix = Path(path).suffix.lower()
+    if suffix in VIDEO_SUFFIXES:
         return check_output_file(path, flag)
+    if suffix and not Path(path).is_dir():
+        # 'clip.gif' or 'frame.png' would silently become a folder of that name
+        raise ValueError(f"{flag} {str(path)!r}: '{suffix}' is not a video suffix; allowed: a "
+                         f"video ({', '.join(VIDEO_SUFFIXES)}) or a folder for PNG frames "
+                         "(a path without a suffix, or an existing folder)")
     return check_output_dir(path, flag)

@@ -37,6 +37,20 @@ def run_file(tmp_path):
     return path, pos
 
 
+@pytest.mark.parametrize("name", ["clip.gif", "frame.png"])
+def test_render_refuses_an_output_that_is_neither_a_video_nor_a_folder(tmp_path, run_file, name):
+    # 'clip.gif' was silently made a folder of PNGs named clip.gif
+    path, _ = run_file
+    args = parse(render, ["render", str(path), "--out", str(tmp_path / name)])
+    with pytest.raises(ValueError, match=r"--out .* is not a video suffix; allowed: a video"):
+        args.func(args)
+    assert not (tmp_path / name).exists()
+    folder = tmp_path / "frames.v2"        # an existing folder keeps its name
+    folder.mkdir()
+    args = parse(render, ["render", str(path), "--out", str(folder), "--frames", "0:2"])
+    assert args.func(args) == 0 and len(list(folder.glob("*.png"))) == 2
+
+
 def test_render_then_track(tmp_path, run_file, capsys):
     path, pos = run_file
     clip, truth = tmp_path / "clip.avi", tmp_path / "truth.csv"
