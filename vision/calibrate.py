@@ -232,6 +232,17 @@ def _crossing(p, j, reach, level):
     return i + (p[i] - level) / max(p[i] - p[i + 1], 1e-9)
 
 
+def _peak_reach(g, j, step):
+    """The gradient peak at j: its extent at half height (lo, hi) (the edge's blur) and
+    how far beyond it the levels on either side are read (samples)."""
+    lo, hi = j, j
+    while lo > 0 and g[lo - 1] > 0.5 * g[j]:
+        lo -= 1
+    while hi + 1 < len(g) and g[hi + 1] > 0.5 * g[j]:
+        hi += 1
+    return lo, hi, max(int(round(1.5 * (hi - lo + 1))), int(round(2.0 / step)))
+
+
 @dataclasses.dataclass(frozen=True)
 class _Rim:
     """Rim points, one per radial ray (arrays of length n).
@@ -324,13 +335,7 @@ def _rim_points(img: np.ndarray, n_rays: int = 180) -> _Rim:
             jj = s0
             while jj + 1 < len(g) and g[jj + 1] >= g[jj]:
                 jj += 1
-            # width of the peak at half its height: the edge's blur
-            lo_, hi_ = jj, jj
-            while lo_ > 0 and g[lo_ - 1] > 0.5 * g[jj]:
-                lo_ -= 1
-            while hi_ + 1 < len(g) and g[hi_ + 1] > 0.5 * g[jj]:
-                hi_ += 1
-            reach = max(int(round(1.5 * (hi_ - lo_ + 1))), int(round(2.0 / step)))
+            lo_, hi_, reach = _peak_reach(g, jj, step)
             if jj + reach < len(g) and prof[k, jj + reach] < mid_level:
                 j = jj
                 break
@@ -347,12 +352,7 @@ def _rim_points(img: np.ndarray, n_rays: int = 180) -> _Rim:
                 j2 = beyond + int(np.argmax(g[beyond:j_min]))
                 if prof[k, beyond] - prof[k, j_min] > 0.15 * (floor[k] - wall[k]):
                     j = j2
-                    lo_, hi_ = j, j
-                    while lo_ > 0 and g[lo_ - 1] > 0.5 * g[j]:
-                        lo_ -= 1
-                    while hi_ + 1 < len(g) and g[hi_ + 1] > 0.5 * g[j]:
-                        hi_ += 1
-                    reach = max(int(round(1.5 * (hi_ - lo_ + 1))), int(round(2.0 / step)))
+                    lo_, hi_, reach = _peak_reach(g, j, step)
         g0, g1, g2 = g[j - 1], g[j], g[j + 1]
         den = g0 - 2 * g1 + g2
         off = 0.5 * (g0 - g2) / den if den < 0 else 0.0
