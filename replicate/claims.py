@@ -154,11 +154,13 @@ def _c1(df, pv):
 
     p = pv["C1"]
     paper = f"sign change at N = {p['sign_change_n']:g} (± {p['tolerance_n']:g})"
+    # only the N that have an f_cc: a missing value is no evidence either way
+    df = df[np.isfinite(df["fcc"].to_numpy(float))] if "fcc" in df else df.iloc[0:0]
     pos = (df["fcc"] > 0).any() if "fcc" in df else False
     neg = (df["fcc"] < 0).any() if "fcc" in df else False
     if len(df) < 5 or not (pos and neg):
         found = ("f_cc never changes sign over the N run" if len(df) >= 5 else
-                 f"only {len(df)} N: too few for a sign-change fit")
+                 f"only {len(df)} N with an f_cc: too few for a sign-change fit")
         return Claim("C1", p["claim"], p["source"], paper, math.nan, math.nan, "N",
                      NOT_TESTED if len(df) < 5 else DISAGREES, found)
     try:
@@ -298,7 +300,11 @@ def _c6(df, pv, scene=None):
                      "needs N = 1 and N = 3 in the sweep")
     ratio = float(by_n.loc[1, "centre_density_ratio"])
     r1, r3 = float(by_n.loc[1, "r95_m"]), float(by_n.loc[3, "r95_m"])
-    lin = df[(df["N"] >= 3) & (df["N"] <= p["linear_n_max"])]
+    if not np.isfinite([ratio, r1, r3]).all():
+        return Claim("C6", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"missing at N = 1 or 3: centre/peak density {_fmt(ratio)}, r95 "
+                     f"{_fmt(r1)} m (N = 1), {_fmt(r3)} m (N = 3)")
+    lin = df[(df["N"] >= 3) & (df["N"] <= p["linear_n_max"]) & np.isfinite(df["r95_m"])]
     corr = (float(np.corrcoef(lin["N"], lin["r95_m"])[0, 1]) if len(lin) >= 3 else math.nan)
     ok = ratio < p["centre_ratio_max"] and r1 > r3 and (np.isfinite(corr) and corr >= p["linear_r_min"])
     found = (f"N = 1: centre/peak density {ratio:.2f}; r95 = {1e3 * r1:.1f} mm (N = 1), "
@@ -322,6 +328,9 @@ def _c7_earlier(df, pv):
                            & (np.nan_to_num(hi["ring_contrast"], nan=1.0) < p["max_contrast"])))
     e78 = float(df.loc[df["N"] == p["frozen_n"], "ekin"].iloc[0])
     frac = e78 / float(df["ekin"].max())
+    if not np.isfinite(frac):
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no ensemble E_kin at N = {p['frozen_n']} (or none at all) to compare")
     low = df[df["N"] <= 40]
     found = ("N > %d: rings %s, trough/peak %s; N ≤ 40: rings %s; E_kin(%d)/max = %.2f. "
              "Hypocycloid paths: see Fig. 5 (not a number)" % (
@@ -333,19 +342,26 @@ def _c7_earlier(df, pv):
                  "trough/peak", AGREES if ok else DISAGREES, found)
 
 
-def _c8_earlier(df, pv):
+def _c8_fit(df, p, paper):
+    """E_kin(N)'s three-segment fit, or the NOT_TESTED claim C8 when there is none."""
     from analysis import phase_boundaries
 
-    p = _earlier(pv, "C8")
-    paper = "dE/dN: 0 → > 0 → ≤ 0"
     if len(df) < 9:
         return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"{len(df)} N: a 3-segment fit needs at least 9")
     try:
-        pb = phase_boundaries(df, "ekin", "ekin_err")
+        return phase_boundaries(df, "ekin", "ekin_err")
     except ValueError as exc:
         return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"fit failed: {exc}")
+
+
+def _c8_earlier(df, pv):
+    p = _earlier(pv, "C8")
+    paper = "dE/dN: 0 → > 0 → ≤ 0"
+    pb = _c8_fit(df, p, paper)
+    if isinstance(pb, Claim):
+        return pb
     s, se = pb.slopes * 1e6, pb.slopes_err * 1e6
     found = (f"breakpoints N = {pb.boundaries[0]:.1f} ± {pb.boundaries_err[0]:.1f} and "
              f"{pb.boundaries[1]:.1f} ± {pb.boundaries_err[1]:.1f}; slopes "
@@ -359,10 +375,12 @@ def _c8_earlier(df, pv):
 def _c9(df, pv):
     p = pv["C9"]
     paper = f"E_kin^tracer > E_kin for ≥ {100 * p['min_fraction']:.0f} % of N"
-    d = df[np.isfinite(df.get("ekin_tracer", pd.Series(dtype=float)))] if "ekin_tracer" in df else df.iloc[0:0]
+    # only the N with both sides: a missing value is no evidence either way
+    d = (df[np.isfinite(df["ekin_tracer"]) & np.isfinite(df["ekin"])]
+         if "ekin_tracer" in df and "ekin" in df else df.iloc[0:0])
     if len(d) == 0:
         return Claim("C9", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     "no camera-side E_kin")
+                     "no N with both the camera-side and the ensemble E_kin")
     above = (d["ekin_tracer"] > d["ekin"]).to_numpy()
     frac = float(above.mean())
     ratio = (d["ekin_tracer"] / d["ekin"]).to_numpy(float)
@@ -407,6 +425,12 @@ def _c2(df, pv):
     if len(hi) == 0:
         return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
                      f"no N > {p['above_n']} in the sweep. " + p["not_tested"])
+    # the per-sphere distribution is the test's yardstick: an N without it is left out
+    hi = hi[np.isfinite(hi["fcc_sphere_q025"]) & np.isfinite(hi["fcc_sphere_q975"])]
+    if len(hi) == 0:
+        return Claim("C2", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no per-sphere f_cc distribution at any N > {p['above_n']}. "
+                     + p["not_tested"])
     ft = hi["fcc_tracer"].to_numpy(float)
     et = p["n_sigma"] * np.nan_to_num(hi["fcc_tracer_err"].to_numpy(float))
     q_lo, q_hi = hi["fcc_sphere_q025"].to_numpy(float), hi["fcc_sphere_q975"].to_numpy(float)
@@ -466,6 +490,7 @@ def _c4(df, pv, scene=None):
              "about the running mean")
     col = "fcom_loop" if "fcom_loop" in df else "fcom"
     d = df[np.isfinite(df[col])] if col in df else df.iloc[0:0]
+    missing = sorted(set(df["N"].astype(int)) - set(d["N"].astype(int))) if len(d) else []
     if len(d) == 0:
         return Claim("C4", p["claim"], p["source"], paper, math.nan, math.nan, "Hz", NOT_TESTED,
                      "no centre-of-mass frequency")
@@ -497,7 +522,9 @@ def _c4(df, pv, scene=None):
              + (f" ({1e3 * float(hi['com_loop_radius_m'].iloc[0]):.2f} mm at N = "
                 f"{int(hi['N'].iloc[0])}, riding {1e3 * float(hi['com_offset_m'].iloc[0]):.2f} mm "
                 "off-centre)" if len(hi) and "com_offset_m" in hi else "")
-             + (f"; off for N = {', '.join(map(str, bad))}" if len(bad) else "") + n1_text)
+             + (f"; off for N = {', '.join(map(str, bad))}" if len(bad) else "")
+             + (f"; not tested at N = {', '.join(map(str, missing))} (no value)" if missing else "")
+             + n1_text)
     return Claim("C4", p["claim"], p["source"], paper, float(vals[k]), float(errs[k]), "Hz",
                  AGREES if len(bad) == 0 else DISAGREES, found,
                  _err_used(rows, "fcom_loop") + "; N = 1 locked state: the state's mean, no error")
@@ -554,6 +581,9 @@ def _c7(df, pv):
     outer_first = bool(np.all(np.diff(f_formed) >= 0)) if k_rings else False
     e78 = float(df.loc[df["N"] == p["frozen_n"], "ekin"].iloc[0])
     frac = e78 / float(df["ekin"].max())
+    if not np.isfinite(frac):
+        return Claim("C7", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
+                     f"no ensemble E_kin at N = {p['frozen_n']} (or none at all) to compare")
     ok = ok_all and outer_first and frac < p["frozen_ekin_fraction"]
     parts = [f"ring {k + 1} ({1e3 * float(np.nanmedian(df[f'ring{k + 1}_r_m'])):.0f} mm): "
              + (f"N = {form[k]:g}" if np.isfinite(form[k]) else "not formed")
@@ -585,28 +615,25 @@ def _c7(df, pv):
 
 
 def _c8(df, pv):
-    from analysis import phase_boundaries
-
     p = pv["C8"]
     paper = (f"dE/dN: 0 (|slope| ≤ {p['flat_fraction']:g} × the other phases' or 2σ) → > 0 → ≤ 0")
-    if len(df) < 9:
-        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     f"{len(df)} N: a 3-segment fit needs at least 9")
-    try:
-        pb = phase_boundaries(df, "ekin", "ekin_err")
-    except ValueError as exc:
-        return Claim("C8", p["claim"], p["source"], paper, math.nan, math.nan, "", NOT_TESTED,
-                     f"fit failed: {exc}")
+    pb = _c8_fit(df, p, paper)
+    if isinstance(pb, Claim):
+        return pb
     s, se = pb.slopes, pb.slopes_err
     scale = max(abs(s[1]), abs(s[2]))
     flat = abs(s[0]) <= 2 * se[0] or abs(s[0]) <= p["flat_fraction"] * scale
     ok = bool(flat and s[1] > 2 * se[1] and s[2] <= 2 * se[2])
     red = pb.fit.chi2 / pb.fit.dof if pb.fit.dof > 0 else math.nan
     diag = ""
+    err = df["ekin_err"].to_numpy(float) if "ekin_err" in df else np.full(len(df), np.nan)
+    if not (np.isfinite(err) & (err > 0)).any():
+        red = math.nan
+        diag = "; no E_kin error bars: an unweighted fit, its errors from the scatter"
     if "ekin_seed_sd" in df and np.isfinite(df["ekin_seed_sd"]).any():
         k = df["n_seeds"].to_numpy(float)
         ratio = (df["ekin_seed_sd"] / (df["ekin_block_err"] * np.sqrt(k))).to_numpy(float)
-        diag = (f"; scatter between seeds / within-run error: median {np.nanmedian(ratio):.1f} "
+        diag += (f"; scatter between seeds / within-run error: median {np.nanmedian(ratio):.1f} "
                 f"(the square ≈ the reduced χ² a fit with within-run errors gets)")
     found = (f"breakpoints N = {pb.boundaries[0]:.1f} ± {pb.boundaries_err[0]:.1f} and "
              f"{pb.boundaries[1]:.1f} ± {pb.boundaries_err[1]:.1f}; slopes "

@@ -178,6 +178,11 @@ class Effects:
             )
 
 
+#: Most steps one run may take (relax + record): at N = 78 (4 µs a step) 11 hours;
+#: beyond it a mistyped dt or time would run for days (or overflow a step count).
+MAX_STEPS = 10**10
+
+
 @dataclass(frozen=True)
 class Run:
     n: int = 10
@@ -213,6 +218,13 @@ class Run:
             raise SceneError(
                 f"run.record = {self.record!r} s is not a multiple of run.sample_interval = "
                 f"{self.sample_interval!r} s"
+            )
+        steps = (self.relax + self.record) / self.dt
+        if steps > MAX_STEPS:
+            raise SceneError(
+                f"run.dt = {self.dt!r} s with run.relax + run.record = "
+                f"{self.relax + self.record:g} s is {steps:.3g} steps; allowed at most "
+                f"{MAX_STEPS:.0e} (about 11 h at N = 78): a larger dt or a shorter run"
             )
 
     @property
@@ -340,7 +352,9 @@ class Scene:
         prof = bound.profile
         root = math.sqrt(prof.max_overlap)
         k, damping = 1.5 * c.youngs * root, c.gamma_n * root
-        zeta = damping / (2.0 * math.sqrt(k * 0.5 * self.mass))
+        # (only for the message; k m underflows to 0 for values far outside the model)
+        critical = 2.0 * math.sqrt(k * 0.5 * self.mass)
+        zeta = damping / critical if critical > 0 else math.inf
         contact = (
             f"a sphere–sphere impact at {DT_REFERENCE_SPEED:g} m/s (contact.youngs = {c.youngs:g}, "
             f"contact.gamma_n = {c.gamma_n:g}, m = {self.mass * 1e3:.4g} g) reaches an overlap of "

@@ -7,6 +7,8 @@ from importlib import resources
 
 import numpy as np
 import pandas as pd
+import warnings
+
 import pytest
 
 from analysis import f_hyp
@@ -196,3 +198,64 @@ def test_empty_table_is_not_tested():
     assert [c.verdict for c in got[:9]] == [NOT_TESTED] * 9
     tab = claims_table(got)
     assert {"error_used", "earlier_verdict", "changed"} <= set(tab.columns)
+
+
+def test_claims_on_e_kin_are_not_tested_without_the_ensemble_e_kin():
+    # a sweep whose ensemble E_kin is missing (every N failed to record it) is no evidence
+    # against C7's frozen state, C8's phases or C9's tracer excess: not "does not agree"
+    df = agreeing_table()
+    df["ekin"] = np.nan
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    for cid in ("C7", "C8", "C9"):
+        assert got[cid].verdict == NOT_TESTED, (cid, got[cid].found)
+    assert got["C1"].verdict == AGREES
+    # one N without it: C9 counts the others
+    df = agreeing_table()
+    df.loc[df["N"] == 40, "ekin"] = np.nan
+    got = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}
+    assert got["C9"].verdict == AGREES and f"of {len(df) - 1} N" in got["C9"].found
+
+
+def test_c8_is_not_tested_on_too_few_n_nor_on_a_failed_fit():
+    few = agreeing_table().iloc[:8]
+    got = {c.id: c for c in check_claims(few, Scene(), restitution=E_RESTITUTION)}
+    assert got["C8"].verdict == NOT_TESTED and "at least 9" in got["C8"].found
+    assert got["C8"].earlier_verdict == NOT_TESTED
+    flat = agreeing_table()
+    flat["ekin"] = np.nan      # no E_kin to fit: the fit refuses
+    got = {c.id: c for c in check_claims(flat, Scene(), restitution=E_RESTITUTION)}
+    assert got["C8"].verdict == NOT_TESTED and "fit failed" in got["C8"].found, got["C8"].found
+
+
+@pytest.mark.parametrize("column", ["fcc", "fcc_err", "fcc_tracer", "fcc_sphere_q025",
+                                    "fcc_sphere_q975", "ekin", "ekin_err", "ekin_tracer",
+                                    "centre_density_ratio", "r95_m", "fcm"])
+@pytest.mark.parametrize("rows", ["all", 1, 3, 40, 78])
+def test_a_missing_value_never_turns_an_agreeing_sweep_into_a_disagreeing_one(column, rows):
+    # a NaN (an N whose run or estimator gave nothing) is no evidence: the verdict may become
+    # "not tested", never "does not agree"
+    df = agreeing_table()
+    if rows == "all":
+        df[column] = np.nan
+    else:
+        df.loc[df["N"] == rows, column] = np.nan
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        got = check_claims(df, Scene(), restitution=E_RESTITUTION)
+    assert [c.id for c in got if c.verdict == DISAGREES] == []
+
+
+def test_c8_without_error_bars_is_an_unweighted_fit_and_says_so():
+    df = agreeing_table()
+    df["ekin_err"] = np.nan
+    c8 = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}["C8"]
+    assert c8.verdict == AGREES and "unweighted" in c8.found
+    # the breakpoints the table was built with (20, 60), within the scatter's errors
+    assert abs(c8.measured) < 0.05
+
+
+def test_c4_names_the_n_it_could_not_test():
+    df = disagreeing_table()
+    df.loc[df["N"] == 78, "fcom_loop"] = np.nan     # the one N that broke C4
+    c4 = {c.id: c for c in check_claims(df, Scene(), restitution=E_RESTITUTION)}["C4"]
+    assert c4.verdict == AGREES and "not tested at N = 78" in c4.found, c4.found
