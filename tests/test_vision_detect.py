@@ -331,3 +331,25 @@ def test_vanishing_line_of_a_camera_looking_straight_down_is_the_line_at_infinit
     frames, _, _ = C.render(scenes, cam, seed=3)
     line = estimate_vanishing_line(list(frames), C.true_calibration(cam))
     np.testing.assert_array_equal(line, [0.0, 0.0, 1.0])
+
+
+def test_an_edited_detector_source_drops_every_detector_kernel_from_the_cache():
+    # numba's cache knows only the cached function's own file: improved's kernels inline
+    # shadow.py's and call common.py's, so an edit of those alone would run old code
+    from pathlib import Path
+
+    import vision.detectors as detectors
+    from vision.detectors import improved
+
+    frame = np.full((64, 64), 200, np.uint8)
+    cal = Calibration(cx=32.0, cy=32.0, px_per_mm=0.5, dish_radius_px=25.0)
+    improved.improved_status(frame, cal)            # compiled and cached
+    kernel = improved._improved_kernel
+    assert kernel._cache._cache_file._load_index()   # an entry on disk
+    stamp = Path(kernel._cache.cache_path) / "detector-sources.sha256"
+    stamp.write_text("an older set of sources")
+    detectors._drop_stale_kernels()
+    assert kernel._cache._cache_file._load_index() == {}
+    assert stamp.read_text() != "an older set of sources"
+    detectors._drop_stale_kernels()                   # the same sources: kept
+    improved.improved_status(frame, cal)

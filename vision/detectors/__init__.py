@@ -56,3 +56,46 @@ DETECTOR_STATUS = {
     "skimage": skimage_status,
     "trackpy": trackpy_status,
 }
+
+
+def _drop_stale_kernels() -> None:
+    """Drop the detectors' compiled kernels when any detector source changed.
+
+    numba's disk cache knows only the file of the function it caches: a kernel
+    that calls or inlines another module's function (``improved`` inlines
+    ``shadow.shadow_factor`` and calls ``common``'s) would load its old machine
+    code after an edit of that module alone. The digest of every module here
+    is kept beside the cache; when it differs, every kernel's cache is
+    flushed (recompiled once, some seconds).
+    """
+    import hashlib
+    import os
+    from pathlib import Path
+
+    from . import common, improved, paper, shadow, trackpy_ref
+
+    here = Path(__file__).parent
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
+    kernels = [f for m in (common, improved, paper, shadow, trackpy_ref) for f in vars(m).values()
+               if getattr(f, "__module__", None) == m.__name__
+               and hasattr(getattr(f, "_cache", None), "cache_path")]
+    for folder in {f._cache.cache_path for f in kernels}:
+        stamp = Path(folder) / "detector-sources.sha256"
+        try:
+            if stamp.read_text() == digest:
+                continue
+        except OSError:
+            pass
+        for f in kernels:
+            if f._cache.cache_path == folder:
+                f._cache.flush()
+        try:
+            Path(folder).mkdir(parents=True, exist_ok=True)
+            partial = stamp.with_name(f"{stamp.name}.{os.getpid()}")
+            partial.write_text(digest)
+            os.replace(partial, stamp)
+        except OSError:
+            pass   # a read-only install: numba then caches elsewhere or not at all
+
+
+_drop_stale_kernels()
