@@ -41,9 +41,8 @@ short lines through the tracer, about 1,000 px), all of them used:
    outside its outline is below the threshold over an eighth of the way
    round, the outline took in a deep shadow beside the tracer and is refined
    again with the threshold at ``TRACER_DARKNESS``; if nothing is found at
-   half the floor's level, the
-   lattice is read again at that level (a deep shadow may have joined the
-   tracer's runs into one too long for a sphere).
+   half the floor's level, the lattice is read again at that level (a deep
+   shadow may have joined the tracer's runs into one too long for a sphere).
 4. One refined candidate is the tracer; none is a missing tracer; two or more
    that lie a diameter apart make the frame ambiguous (status AMBIGUOUS),
    never resolved by picking one.
