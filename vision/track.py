@@ -65,7 +65,13 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
         A name in ``vision.detect.DETECTORS``: "improved" (default),
         "paper", "paper-plain", "paper-literal", "opencv", "skimage", "trackpy".
     calibration : Calibration or None
-        None: calibrate from the first frame (``vision.calibrate``).
+        None: calibrate from the first frame (``vision.calibrate``). A stream
+        is read once, so the floor's vanishing line (a tilted camera) and the
+        light's shadow model, which need frames spread over the clip, are not
+        estimated here: ``replicate track`` attaches them with
+        ``vision.detectors.improved.with_vanishing_line`` and
+        ``vision.detectors.shadow.with_shadow``; do the same and pass the
+        result for the improved detector's full accuracy.
     frame_interval_s : float or None
         Time between frames; None takes ``frames.frame_interval_s`` when the
         source has one, else 0.02 s.
