@@ -283,20 +283,15 @@ def scenes(rig: Rig, n_frames: int, rng: np.random.Generator, n_white: int = 18)
     return out
 
 
-_RENDERED: dict = {}
-
-
-def _render_cached(rig, k, sub, tracer):
-    if k not in _RENDERED:
-        _RENDERED[k] = [render(rig, s, tracer) for s in sub]
-    return _RENDERED[k]
-
-
-def film(rig: Rig, shots, effect: str, rng: np.random.Generator):
+def film(rig: Rig, shots, effect: str, rng: np.random.Generator, rendered: dict):
+    """The frames (uint8) and the tracer's true centres (px) of ``shots`` under ``effect``;
+    ``rendered`` holds each shot's sub-position images, rendered once for every effect."""
     frames, truth = [], []
     for k, (sub, tracer, _) in enumerate(shots):
         blur = effect in ("blur", "mjpeg")
-        images = _render_cached(rig, k, sub, tracer)
+        if k not in rendered:
+            rendered[k] = [render(rig, s, tracer) for s in sub]
+        images = rendered[k]
         img = np.mean(images, axis=0) if blur else images[1]
         if effect == "defocus":
             disc = np.zeros((7, 7), np.float32)
@@ -335,12 +330,13 @@ def main(argv=None) -> int:
     out = args.out or Path(tempfile.mkdtemp(prefix="raytrace_"))
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(args.seed)
-    # a first frame with no tracer near the rim for the calibration: the first of the shots
+    # the first shot, the frame the calibration is read from, has its tracer off the rim
     shots = scenes(rig, args.frames, rng)
+    rendered: dict = {}
     cases = np.array([c for _, _, c in shots])
     rows = []
     for effect in args.effects:
-        frames, truth = film(rig, shots, effect, np.random.default_rng(args.seed + 1))
+        frames, truth = film(rig, shots, effect, np.random.default_rng(args.seed + 1), rendered)
         if effect == "mjpeg":
             path = out / f"{effect}.avi"
             w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 50, (rig.width, rig.height), False)

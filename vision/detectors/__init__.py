@@ -70,13 +70,14 @@ def _drop_stale_kernels() -> None:
     """
     import hashlib
     import os
+    import sys
     from pathlib import Path
-
-    from . import common, improved, paper, shadow, trackpy_ref
 
     here = Path(__file__).parent
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(here.glob("*.py")))).hexdigest()
-    kernels = [f for m in (common, improved, paper, shadow, trackpy_ref) for f in vars(m).values()
+    # every detector module is imported by now (above)
+    modules = [m for name, m in list(sys.modules.items()) if name.startswith(__name__ + ".")]
+    kernels = [f for m in modules for f in vars(m).values()
                if getattr(f, "__module__", None) == m.__name__
                and hasattr(getattr(f, "_cache", None), "cache_path")]
     for folder in {f._cache.cache_path for f in kernels}:

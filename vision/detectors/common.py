@@ -105,6 +105,14 @@ def half_chord(d, n_aa, n_ab, n_bb):
 
 
 @njit(cache=True, inline="always")
+def inside_interior(x, y, cx, cy, m11, m12, m22):
+    """Whether the point (x, y) px lies inside the interior ellipse (``interior``)."""
+    dx = x - cx
+    dy = y - cy
+    return m11 * dx * dx + 2.0 * m12 * dx * dy + m22 * dy * dy <= 1.0
+
+
+@njit(cache=True, inline="always")
 def axis_span(axis, fixed, h, w, cx, cy, m11, m12, m22):
     """Span [lo, hi] inside the interior of row ``fixed`` (axis 0) or column
     ``fixed`` (axis 1), and whether that line lies on the frame at all."""

@@ -58,8 +58,8 @@ from numba import njit
 
 from .shadow import shadow_factor, shadow_params
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
-                     interior, covering_lattice, local_form, median_u8, px, rectified_metric,
-                     tracer_form)
+                     inside_interior, interior, covering_lattice, local_form, median_u8, px,
+                     rectified_metric, tracer_form)
 
 __all__ = ["detect_improved", "improved_status", "estimate_vanishing_line", "outline_shapes",
            "with_vanishing_line"]
@@ -653,9 +653,7 @@ def _dark_surround(frame, x, y, radius, level, cx, cy, m11, m12, m22):
         a = 2.0 * math.pi * k / 64
         sx = x + radius * math.cos(a)
         sy = y + radius * math.sin(a)
-        dx = sx - cx
-        dy = sy - cy
-        if m11 * dx * dx + 2.0 * m12 * dx * dy + m22 * dy * dy > 1.0:
+        if not inside_interior(sx, sy, cx, cy, m11, m12, m22):
             continue
         ix = int(sx)
         iy = int(sy)
@@ -688,9 +686,7 @@ def _black_centroid(frame, x, y, r, level, cx, cy, m11, m12, m22, passes, stride
             for ix in range(max(int(x - r), 0), min(int(x + r) + 2, w), stride):
                 if (ix - x) ** 2 + (iy - y) ** 2 > r * r or frame[iy, ix] >= level:
                     continue
-                dx = ix - cx
-                dy = iy - cy
-                if m11 * dx * dx + 2.0 * m12 * dx * dy + m22 * dy * dy > 1.0:
+                if not inside_interior(ix, iy, cx, cy, m11, m12, m22):
                     continue
                 sx += ix
                 sy += iy
