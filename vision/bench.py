@@ -47,6 +47,7 @@ import pandas as pd
 from .calibrate import Calibration, calibrate
 from .camera import Camera, render_frames, tracer_truth_px
 from .detectors import AMBIGUOUS, DETECTOR_STATUS, DETECTORS
+from .detectors.flatfield import with_flat_field
 from .detectors.improved import with_vanishing_line
 from .detectors.shadow import with_shadow
 from .synthetic import cluster_scenes, random_scenes
@@ -206,12 +207,14 @@ def _corpus_rows(n_frames, detectors, effects, seed, repeat, trackpy_frames, bar
     for effect, clips in by_effect.items():
         if bar is not None:
             bar.update()
-        # the exact rim, with the floor's vanishing line a user's calibration would
-        # carry (``replicate track`` estimates it from the clip's frames; a tilted camera),
-        # and the tracer's attached shadow measured from the same frames
-        cals = [with_shadow(with_vanishing_line(C.true_calibration(clip.camera),
-                                                list(clip.frames)), list(clip.frames))
-                for clip in clips]
+        # the exact rim, with what a user's calibration would carry (``replicate track``
+        # measures each from the clip's frames): the flat field, the floor's vanishing line
+        # (a tilted camera) and the tracer's attached shadow
+        cals = []
+        for clip in clips:
+            frames = list(clip.frames)
+            cal = with_flat_field(C.true_calibration(clip.camera), frames)
+            cals.append(with_shadow(with_vanishing_line(cal, frames), frames))
         for det in detectors:
             ests, stats, truths, walls, ones, nones, twos, us_all, n_all = ([] for _ in range(9))
             for clip, cal in zip(clips, cals):

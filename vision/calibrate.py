@@ -75,6 +75,13 @@ class Calibration:
         outline shape at each place in the image
         (``vision.detectors.improved.estimate_vanishing_line``); None: not
         estimated (a camera looking straight down).
+    shadow : tuple of 6 or 9 floats or None
+        The tracer's attached shadow and the wall's band
+        (``vision.detectors.shadow.ShadowModel``); None: not measured.
+    flat_field : FlatField or None
+        The clip's flat field (``vision.detectors.flatfield``): the improved
+        detector multiplies each frame by its gain before reading it; None:
+        frames read as they are. Saved with the calibration (compressed).
     """
 
     cx: float
@@ -92,6 +99,7 @@ class Calibration:
     frame_shape: tuple[int, int] | None = None
     vanishing_line: tuple[float, float, float] | None = None
     shadow: tuple[float, ...] | None = None
+    flat_field: object | None = None
 
     def __post_init__(self):
         for f in ("cx", "cy", "ellipse_angle_rad"):
@@ -123,6 +131,20 @@ class Calibration:
                                  "depth 0 .. 1, width px > 0, parallax, rms; the wall's band: "
                                  "width px >= 0, depth 0 .. 1, penumbra px > 0)")
             object.__setattr__(self, "shadow", sh)
+        if self.flat_field is not None:
+            from .detectors.flatfield import FlatField
+
+            ff = self.flat_field
+            if isinstance(ff, dict):
+                ff = FlatField.from_dict(ff)
+            if not isinstance(ff, FlatField):
+                raise ValueError(f"Calibration.flat_field = {type(ff).__name__}; allowed: None, "
+                                 "a FlatField or its dict (FlatField.to_dict)")
+            if self.frame_shape is not None and ff.gain.shape != self.frame_shape:
+                raise ValueError(f"Calibration.flat_field is {ff.gain.shape[1]} x "
+                                 f"{ff.gain.shape[0]} px; allowed: the frames' size, "
+                                 f"{self.frame_shape[1]} x {self.frame_shape[0]} px")
+            object.__setattr__(self, "flat_field", ff)
 
     @property
     def sphere_radius_px(self) -> float:
@@ -184,10 +206,15 @@ class Calibration:
             text += (f", light at elevation {math.degrees(self.shadow[1]):.1f} deg (tracer's "
                      f"shadow towards {math.degrees(self.shadow[0]):.0f} deg, depth "
                      f"{self.shadow[2]:.2f})")
+        if self.flat_field is not None:
+            g = self.flat_field.gain
+            text += (f", flat field from {self.flat_field.n_frames} frames (gain "
+                     f"{g.min():.2f} .. {g.max():.2f})")
         return text + f" (R = {self.dish_radius_mm:g} mm; source: {self.source})"
 
     def to_dict(self) -> dict:
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(dataclasses.replace(self, flat_field=None))
+        d["flat_field"] = self.flat_field.to_dict() if self.flat_field is not None else None
         d["frame_shape"] = list(self.frame_shape) if self.frame_shape else None
         d["vanishing_line"] = list(self.vanishing_line) if self.vanishing_line else None
         d["shadow"] = list(self.shadow) if self.shadow else None

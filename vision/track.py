@@ -66,9 +66,10 @@ def track_frames(frames: Iterable[np.ndarray], detector: str = "improved",
         "paper", "paper-plain", "paper-literal", "opencv", "skimage", "trackpy".
     calibration : Calibration or None
         None: calibrate from the first frame (``vision.calibrate``). A stream
-        is read once, so the floor's vanishing line (a tilted camera) and the
-        light's shadow model, which need frames spread over the clip, are not
-        estimated here: ``replicate track`` attaches them with
+        is read once, so the clip's flat field, the floor's vanishing line (a
+        tilted camera) and the light's shadow model, which need frames spread
+        over the clip, are not estimated here: ``replicate track`` attaches
+        them, in this order, with ``vision.detectors.flatfield.with_flat_field``,
         ``vision.detectors.improved.with_vanishing_line`` and
         ``vision.detectors.shadow.with_shadow``; do the same and pass the
         result for the improved detector's full accuracy.

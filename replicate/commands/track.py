@@ -78,17 +78,21 @@ def run(args) -> int:
 
             cal = dataclasses.replace(cal, frame_shape=first.shape[:2])
     if args.detector == "improved":
-        # a tilted camera (the rim an ellipse): the floor's vanishing line from how the
-        # tracer's outline changes shape across the clip (frames spread over it); any
-        # camera: the tracer's attached shadow (the light's direction) from the same frames
+        # any camera: the clip's flat field (its median frame); a tilted camera (the rim an
+        # ellipse): the floor's vanishing line from how the tracer's outline changes shape
+        # across the clip (frames spread over it); any camera: the tracer's attached shadow
+        # (the light's direction) from the same frames
+        from vision.detectors.flatfield import with_flat_field
         from vision.detectors.improved import with_vanishing_line
         from vision.detectors.shadow import with_shadow
 
         import numpy as np
 
-        # both return a saved line's or shadow's calibration as it is; asking first spares
-        # reading 80 frames from the video for nothing
+        # each returns a saved field's, line's or shadow's calibration as it is; asking first
+        # spares reading 80 frames from the video for nothing. A saved shadow measured
+        # without a flat field keeps none (its wall band would be divided out twice).
         need_line = cal.axis_ratio < 1.0 and cal.vanishing_line is None
+        need_field = cal.flat_field is None and cal.shadow is None
         if need_line or cal.shadow is None:
             picks = np.unique(np.linspace(0, len(seq) - 1,
                                           min(len(seq), VANISHING_LINE_FRAMES)).astype(int))
@@ -98,6 +102,8 @@ def run(args) -> int:
                     frames.append(seq.get_frame(int(k)))
                 except ValueError:   # a truncated video: the frames before its end
                     break
+            if need_field:
+                cal = with_flat_field(cal, frames)
             if need_line:
                 cal = with_vanishing_line(cal, frames)
             cal = with_shadow(cal, frames)

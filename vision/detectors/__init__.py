@@ -16,6 +16,8 @@ improved     the lattice, then sub-pixel chords: "improved"
 opencv       threshold + connected components: "opencv"
 skimage_ref  regionprops weighted centroid: "skimage"
 trackpy_ref  trackpy.locate: "trackpy"
+shadow       the tracer's attached shadow and the wall's band, measured from a clip
+flatfield    the clip's flat field (its median frame), divided out before "improved" reads
 common       the lattice, the dish interior (an ellipse), frame checks
 
 DETECTORS maps names to the (x, y) functions, DETECTOR_STATUS to the

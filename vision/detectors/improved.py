@@ -34,7 +34,10 @@ short lines through the tracer, about 1,000 px), all of them used:
    not in the image): given the shadow's model (``shadow.estimate_shadow``:
    the light's direction, the penumbra, the wall's shadow band; or the
    calibration's ``shadow``) every pixel an edge's levels and crossing are
-   read from is divided by the shadow's factor there (``_val``).
+   read from is divided by the shadow's factor there (``_val``). Before any
+   of this, a calibration's flat field (``flatfield``: the clip's median
+   frame, what does not move with the spheres: vignetting, the wall's band,
+   the floor darkening beside the wall) is divided out of the frame.
 3. A refined candidate must be black (half of its central disc below a
    quarter of the floor's level, ``TRACER_DARKNESS``): a round shadow is not.
    If the black pixels about it are centred elsewhere, or the floor just
@@ -56,6 +59,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .flatfield import flattened
 from .shadow import shadow_factor, shadow_params
 from .common import (AMBIGUOUS, FOUND, MISSING, NAN, axis_span, check_frame, half_chord,
                      inside_interior, interior, covering_lattice, local_form, median_u8, px,
@@ -834,6 +838,8 @@ def improved_status(frame, calibration, threshold: float | None = None, edge_hal
                     shadow=None):
     """(x, y, status) of ``detect_improved`` (status FOUND, MISSING or AMBIGUOUS)."""
     check_frame(frame)
+    # a calibration that has measured the clip's flat field carries it
+    frame = flattened(frame, calibration)
     if shadow is None:
         # a calibration that has measured the tracer's attached shadow carries it
         shadow = getattr(calibration, "shadow", None)
@@ -964,6 +970,7 @@ def outline_shapes(frames, calibration, n_lines: int = 29, span: float = 0.75):
         x, y, status = improved_status(frame, calibration)
         if status != FOUND:
             continue
+        frame = flattened(frame, calibration)
         bg = median_u8(frame, cx, cy, m11, m12, m22, rows, cols)
         n = _edge_points(frame, x, y, cx, cy, m11, m12, m22, n11, n12, n22, r, 0.5 * bg, 2,
                          n_lines, span, 0.0, pts, None)

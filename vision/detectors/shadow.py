@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from .common import FOUND, interior, tracer_form
+from .flatfield import flattened
 
 __all__ = ["ShadowModel", "estimate_shadow", "shadow_params", "shadow_factor",
            "with_shadow"]
@@ -221,7 +222,10 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
     frames = [np.asarray(f) for f in frames]
     if len(frames) < 8:
         return None
-    stack = np.stack(frames).astype(np.float32)
+    # the clip's flat field, where the calibration carries one, is divided out of what the
+    # fits read, as the detector divides it out of what it reads (the wall's band is then in
+    # the field, and the band's fit finds none)
+    stack = np.stack([flattened(f, calibration) for f in frames]).astype(np.float32)
     floor = np.median(stack, axis=0)
     cx, cy, m11, m12, m22 = interior(calibration, 2.0)
     n11, n12, n22 = tracer_form(calibration)
@@ -231,8 +235,9 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
     h, w = floor.shape
     pts, vals, idx = [], [], []
     nf = 0
-    for f in frames[:: max(1, len(frames) // max_frames)]:
-        x, y, status = improved_status(f, calibration)
+    step = max(1, len(frames) // max_frames)
+    for k in range(0, len(frames), step):
+        x, y, status = improved_status(frames[k], calibration)
         if status != FOUND:
             continue
         dx0, dy0 = x - cx, y - cy
@@ -254,7 +259,7 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         # the floor only (the wall's band, static, is in the median frame too: divided out)
         ex, ey = uu - cx, vv - cy
         ok &= (fl > 20.0) & (m11 * ex * ex + 2 * m12 * ex * ey + m22 * ey * ey <= 1.0)
-        ratio = np.asarray(f[j0:j1 + 1, i0:i1 + 1], float) / np.maximum(fl, 1.0)
+        ratio = np.asarray(stack[k, j0:j1 + 1, i0:i1 + 1], float) / np.maximum(fl, 1.0)
         pts.append(np.column_stack([uu[ok], vv[ok], np.full(ok.sum(), x), np.full(ok.sum(), y),
                                     rho[ok]]))
         vals.append(ratio[ok])

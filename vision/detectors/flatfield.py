@@ -1,0 +1,191 @@
+"""The clip's flat field: what the floor looks like without the tracer, divided out.
+
+Everything in a camera's view that does not move with the spheres shapes
+the floor's level the tracer's edges are read against: vignetting, the
+wall's shadow band, the floor darkening next to the wall (the wall hides
+part of the sky), a blurred dark wall bleeding into the floor beside it,
+dust on the optics. Near the wall these vary within a few px, inside the
+edge windows: under a defocus of 1 px the improved detector's centre moved
+0.02-0.04 px towards the wall on the independent corpus (seeds 0-3).
+
+The experimentalist's remedy is a flat field: the clip's median frame
+(the tracer moves, so no pixel shows it in most frames; a camera that rides
+on the dish sees its wall and its light fixed) is the floor as it is lit
+and imaged, and each frame times ``level / median`` is the scene under a
+uniform light. The gain is clipped to ``GAIN_RANGE``: it corrects the
+floor's own variations (vignetting of 0.35, a wall shadow of depth 0.3 need
+gains up to 1.5), while anything dark that did not move (a stuck tracer at
+a tenth of the floor's level, the wall itself) stays dark. A field within
+``FLAT_WITHIN`` of uniform everywhere in the dish is not kept: frames whose
+light is already uniform (our own renderer's) are read as they are.
+
+Public API
+----------
+FlatField                                   the gain (H, W), hashable by content
+estimate_flat_field(frames, calibration) -> FlatField or None
+with_flat_field(calibration, frames) -> the calibration with the field attached
+flattened(frame, calibration) -> the frame times the calibration's gain (or as it is)
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import hashlib
+import zlib
+
+import numpy as np
+from numba import njit
+
+from .common import interior
+
+__all__ = ["FlatField", "estimate_flat_field", "with_flat_field", "flattened",
+           "GAIN_RANGE", "FLAT_WITHIN", "MIN_FRAMES"]
+
+#: The gain's limits: the floor's own variations pass; a stationary dark object does not
+#: become floor (0.06 x 1.7 is still a fifth of the floor's level).
+GAIN_RANGE = (0.6, 1.7)
+#: A field whose gain, smoothed over 5 x 5 px, is within this of 1 over the whole dish
+#: interior is not kept.
+FLAT_WITHIN = 0.01
+#: Fewer frames than this give no field: the median must not see the tracer in a
+#: pixel where it lies in a third of them.
+MIN_FRAMES = 15
+#: The gain is stored to this step (exactly: save and load give the same gain).
+_GAIN_STEP = 1e-4
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FlatField:
+    """The gain each pixel of a frame is multiplied by.
+
+    Attributes
+    ----------
+    gain : (H, W) float32
+        level / median frame, clipped to ``GAIN_RANGE``, in steps of 1e-4.
+    n_frames : int
+        Frames the median was taken over.
+    """
+
+    gain: np.ndarray
+    n_frames: int
+
+    def __post_init__(self):
+        g = np.asarray(self.gain)
+        if g.ndim != 2 or not np.isfinite(g).all() or (g <= 0).any():
+            raise ValueError(f"FlatField.gain: shape {g.shape}; allowed: a 2-D array of finite "
+                             "gains > 0")
+        q = np.rint(g.astype(np.float64) / _GAIN_STEP).astype(np.uint16)
+        object.__setattr__(self, "gain", (q * _GAIN_STEP).astype(np.float32))
+        object.__setattr__(self, "_q", q)
+        object.__setattr__(self, "_digest", hashlib.sha1(q.tobytes()).hexdigest())
+
+    def __eq__(self, other):
+        return (isinstance(other, FlatField) and self.gain.shape == other.gain.shape
+                and self._digest == other._digest)
+
+    def __hash__(self):
+        return hash(self._digest)
+
+    def __repr__(self):
+        g = self.gain
+        return (f"FlatField({g.shape[1]} x {g.shape[0]} px, gain {g.min():.3f} .. "
+                f"{g.max():.3f}, {self.n_frames} frames)")
+
+    def apply(self, frame: np.ndarray) -> np.ndarray:
+        """(H, W) uint8: the frame times the gain, rounded."""
+        if frame.shape != self.gain.shape:
+            raise ValueError(f"frame size {frame.shape[1]} x {frame.shape[0]} px does not match "
+                             f"the flat field's {self.gain.shape[1]} x {self.gain.shape[0]} px; "
+                             "allowed: frames of the clip it was measured on")
+        return _apply(frame, self.gain)
+
+    def to_dict(self) -> dict:
+        """JSON-ready: the gain in steps of 1e-4 as uint16, zlib-compressed, base64."""
+        return dict(shape=list(self.gain.shape), n_frames=int(self.n_frames),
+                    gain_step=_GAIN_STEP,
+                    gain_u16_zlib_b64=base64.b64encode(
+                        zlib.compress(self._q.astype("<u2").tobytes(), 9)).decode("ascii"))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FlatField":
+        try:
+            shape = tuple(int(v) for v in d["shape"])
+            raw = zlib.decompress(base64.b64decode(d["gain_u16_zlib_b64"]))
+            q = np.frombuffer(raw, "<u2").reshape(shape)
+            step = float(d.get("gain_step", _GAIN_STEP))
+        except (KeyError, TypeError, ValueError, zlib.error) as exc:
+            raise ValueError(f"flat_field: {exc!r}; allowed: the dict FlatField.to_dict "
+                             "writes (shape, n_frames, gain_u16_zlib_b64)") from None
+        return cls(q * step, int(d.get("n_frames", 0)))
+
+
+@njit(cache=True)
+def _apply(frame, gain):
+    h, w = frame.shape
+    out = np.empty((h, w), np.uint8)
+    for j in range(h):
+        for i in range(w):
+            v = frame[j, i] * gain[j, i] + np.float32(0.5)
+            out[j, i] = 255 if v >= 255.0 else np.uint8(v)
+    return out
+
+
+def estimate_flat_field(frames, calibration) -> FlatField | None:
+    """The flat field of a clip (see the module docstring).
+
+    Parameters
+    ----------
+    frames : sequence of (H, W) uint8
+        Frames spread over one clip of one camera and light, the spheres in
+        many places (at least ``MIN_FRAMES``).
+    calibration : Calibration
+        The dish's rim: the floor's level is the median frame's median inside it.
+
+    Returns
+    -------
+    FlatField, or None with fewer than ``MIN_FRAMES`` frames or a field within
+    ``FLAT_WITHIN`` of uniform.
+    """
+    frames = [np.asarray(f) for f in frames]
+    if len(frames) < MIN_FRAMES:
+        return None
+    shape = frames[0].shape
+    for f in frames:
+        if f.shape != shape or f.dtype != np.uint8:
+            raise ValueError(f"frames for the flat field: {f.dtype} {f.shape}; allowed: uint8 "
+                             f"frames of one size ({shape})")
+    median = np.median(np.stack(frames), axis=0).astype(np.float64)
+    cx, cy, m11, m12, m22 = interior(calibration, 2.0)
+    v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    dx, dy = u - cx, v - cy
+    inside = m11 * dx * dx + 2 * m12 * dx * dy + m22 * dy * dy <= 1.0
+    if inside.sum() < 100:
+        return None
+    level = float(np.median(median[inside]))
+    if not level > 0:
+        return None
+    gain = np.clip(level / np.maximum(median, 0.5), *GAIN_RANGE)
+    from scipy.ndimage import uniform_filter
+
+    smooth = uniform_filter(gain, 5, mode="nearest")
+    if np.abs(smooth[inside] - 1.0).max() < FLAT_WITHIN:
+        return None
+    return FlatField(gain, len(frames))
+
+
+def with_flat_field(calibration, frames):
+    """The calibration with the clip's flat field attached (``estimate_flat_field``),
+    or as it is where none is kept or it already carries one."""
+    if getattr(calibration, "flat_field", None) is not None:
+        return calibration
+    field = estimate_flat_field(frames, calibration)
+    if field is None:
+        return calibration
+    return dataclasses.replace(calibration, flat_field=field)
+
+
+def flattened(frame, calibration):
+    """The frame times the calibration's flat field; as it is without one."""
+    field = getattr(calibration, "flat_field", None)
+    return frame if field is None else field.apply(frame)
