@@ -82,16 +82,23 @@ def test_a_uniform_light_or_too_few_frames_give_no_field():
     assert flattened(frames[0], cal) is frames[0]
 
 
-def test_a_tracer_that_never_moves_stays_dark():
-    """A dark disc in every frame is in the median too; the clipped gain leaves it below
-    a third of the floor's level (the detector's threshold is half)."""
+def test_a_tracer_that_never_moves_keeps_no_field():
+    """A dark disc in every frame is in the median too (the gain would pull a tracer
+    there to where it sat): no field, and a warning that says where; small dark specks
+    that never move (dust on the optics) are what the field is for."""
     frames, _, _ = _clip(25, seed=5, stuck=(CX + 10.0, CY - 5.0))
-    field = estimate_flat_field(frames, _cal())
+    with pytest.warns(UserWarning, match=r"flat field not kept: something dark .* at \(81, 54\)"):
+        assert estimate_flat_field(frames, _cal()) is None
+    frames, _, _ = _clip(25, seed=5)
+    v, u = np.mgrid[0:H, 0:W]
+    speck = (u - CX - 10) ** 2 + (v - CY + 5) ** 2 <= 2
+    deep = (u - CX + 20) ** 2 + (v - CY) ** 2 <= 2   # below half the floor: still kept
+    dusty = [np.where(speck, np.rint(0.65 * f), np.where(deep, np.rint(0.3 * f), f))
+             .astype(np.uint8) for f in frames]
+    field = estimate_flat_field(dusty, _cal())
     assert field is not None
-    out = field.apply(frames[0]).astype(float)
-    level = np.median(out[np.hypot(*np.mgrid[0:H, 0:W][::-1] - np.array([CX, CY])[:, None, None])
-                          < 20])
-    assert out[int(CY - 5), int(CX + 10)] < level / 3
+    out = field.apply(dusty[0]).astype(float)
+    assert out[speck].mean() > 0.95 * np.median(out[np.hypot(u - CX, v - CY) < 20])
     assert field.gain.max() <= GAIN_RANGE[1] + 1e-6
 
 

@@ -17,7 +17,9 @@ floor's own variations (vignetting of 0.35, a wall shadow of depth 0.3 need
 gains up to 1.5), while anything dark that did not move (a stuck tracer at
 a tenth of the floor's level, the wall itself) stays dark. A field within
 ``FLAT_WITHIN`` of uniform everywhere in the dish is not kept: frames whose
-light is already uniform (our own renderer's) are read as they are.
+light is already uniform (our own renderer's) are read as they are; nor is
+one of a clip in which something dark the tracer's size sits still (a stuck
+tracer would be in the median, and the gain would pull it to where it sat).
 
 Public API
 ----------
@@ -32,6 +34,8 @@ from __future__ import annotations
 import base64
 import dataclasses
 import hashlib
+import math
+import warnings
 import zlib
 
 import numpy as np
@@ -40,7 +44,7 @@ from numba import njit
 from .common import interior
 
 __all__ = ["FlatField", "estimate_flat_field", "with_flat_field", "flattened",
-           "GAIN_RANGE", "FLAT_WITHIN", "MIN_FRAMES"]
+           "GAIN_RANGE", "FLAT_WITHIN", "MIN_FRAMES", "STILL_SHARE"]
 
 #: The gain's limits: the floor's own variations pass; a stationary dark object does not
 #: become floor (0.06 x 1.7 is still a fifth of the floor's level).
@@ -51,6 +55,12 @@ FLAT_WITHIN = 0.01
 #: Fewer frames than this give no field: the median must not see the tracer in a
 #: pixel where it lies in a third of them.
 MIN_FRAMES = 15
+#: A dark patch shaped like the tracer (at least a quarter of its disc, r .. 3 r across)
+#: below half the floor's level in more than this share of the frames (dark in the median
+#: frame itself) is something that does not move: no field. Below it the median is the
+#: floor's (a deep shadow of moving spheres darkens 25-39 % of the frames at the lamp
+#: rig's centre, tools/raytrace_dish.py).
+STILL_SHARE = 0.5
 #: The gain is stored to this step (exactly: save and load give the same gain).
 _GAIN_STEP = 1e-4
 
@@ -144,8 +154,9 @@ def estimate_flat_field(frames, calibration) -> FlatField | None:
 
     Returns
     -------
-    FlatField, or None with fewer than ``MIN_FRAMES`` frames or a field within
-    ``FLAT_WITHIN`` of uniform.
+    FlatField, or None with fewer than ``MIN_FRAMES`` frames, a field within
+    ``FLAT_WITHIN`` of uniform, or (with a warning) something dark that sits
+    still in more than ``STILL_SHARE`` of the frames.
     """
     frames = [np.asarray(f) for f in frames]
     if len(frames) < MIN_FRAMES:
@@ -165,6 +176,29 @@ def estimate_flat_field(frames, calibration) -> FlatField | None:
     level = float(np.median(median[inside]))
     if not level > 0:
         return None
+    # something dark the tracer's size and shape that sits still (a stuck tracer, a sphere
+    # glued to the floor) is in the median too: the gain would brighten its pixels and
+    # pull a tracer there towards the place it sat; such a clip keeps no field. Dust on
+    # the optics (small) and the wall's shadow band (long, along the rim) are what the
+    # field is for.
+    dark_share = np.mean([f < 0.5 * level for f in frames], axis=0)
+    still = inside & (dark_share > STILL_SHARE)
+    if still.any():
+        from scipy.ndimage import find_objects, label
+
+        r_px = calibration.sphere_radius_px * math.sqrt(calibration.axis_ratio)
+        lab, _ = label(still)
+        for k, box in enumerate(find_objects(lab)):
+            sides = sorted(sl.stop - sl.start for sl in box)
+            area = int((lab[box] == k + 1).sum())
+            if area >= 0.25 * math.pi * r_px * r_px and sides[0] >= r_px and sides[1] <= 3 * r_px:
+                jj, ii = np.nonzero(lab[box] == k + 1)
+                warnings.warn(
+                    f"flat field not kept: something dark {area} px large sits at "
+                    f"({ii.mean() + box[1].start:.0f}, {jj.mean() + box[0].start:.0f}) px in more "
+                    f"than {STILL_SHARE:.0%} of the {len(frames)} frames (the median frame would "
+                    "hold it); the frames are read as they are", stacklevel=2)
+                return None
     gain = np.clip(level / np.maximum(median, 0.5), *GAIN_RANGE)
     from scipy.ndimage import uniform_filter
 
