@@ -99,7 +99,7 @@ def test_bench_track_cli(tmp_path, capsys, monkeypatch):
 def test_track_finds_a_tilted_cameras_vanishing_line_and_saves_it(tmp_path, capsys):
     """A tilted camera (the independent corpus' renderer, no code shared with our camera):
     ``replicate track`` with the improved detector estimates the floor's vanishing line
-    from the clip (the exact one: the corpus' homography), writes it into the saved
+    from the clip (the exact one: the corpus' homography) and its flat field, writes them into the saved
     calibration, and a rerun with ``--calibration`` reuses it to the last digit
     (measured: the line within 10 % of the exact one; 0.039 -> 0.017 px RMS against the
     corpus' truth without and with it, ring calibration from the first frame)."""
@@ -122,6 +122,8 @@ def test_track_finds_a_tilted_cameras_vanishing_line_and_saves_it(tmp_path, caps
     exact = np.linalg.inv(C.homography(cam, 0.0)).T @ np.array([0.0, 0.0, 1.0])
     exact = exact / exact[2]
     line = np.array(saved["vanishing_line"])
+    # the corpus' vignetting (0.25) and the wall's band: a flat field measured and saved
+    assert saved["flat_field"]["shape"] == [cam.height, cam.width]
     assert np.hypot(*(line[:2] - exact[:2])) < 0.3 * np.hypot(*exact[:2])
     df = pd.read_csv(out)
     err = np.hypot(df["x"] - truth[:, 0], df["y"] - truth[:, 1])
