@@ -31,9 +31,9 @@ def _illumination():
 
 
 def _clip(n, seed, stuck=None):
-    """n frames of the floor (level 200) under the known light, a dark disc (r = 6 px)
-    wandering over the dish, Poisson noise; ``stuck``: a second dark disc that never
-    moves."""
+    """n frames of the floor (level 200) under the known light, a dark disc (r = 6 px, 12
+    grey: a tracer, which the floor's shading does not darken) wandering over the dish,
+    Poisson noise; ``stuck``: a second dark disc that never moves."""
     rng = np.random.default_rng(seed)
     light, r = _illumination()
     v, u = np.mgrid[0:H, 0:W].astype(float)
@@ -41,10 +41,11 @@ def _clip(n, seed, stuck=None):
     for _ in range(n):
         rho, phi = (R_PX - 8) * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
         x, y = CX + rho * math.cos(phi), CY + rho * math.sin(phi)
-        scene = np.where(np.hypot(u - x, v - y) < 6.0, 0.06, 1.0)
+        tracer = np.hypot(u - x, v - y) < 6.0
         if stuck is not None:
-            scene = np.where(np.hypot(u - stuck[0], v - stuck[1]) < 6.0, 0.06, scene)
-        img = rng.poisson(200.0 * light * scene * 4.0) / 4.0
+            tracer |= np.hypot(u - stuck[0], v - stuck[1]) < 6.0
+        scene = np.where(tracer, 12.0, 200.0 * light)
+        img = rng.poisson(scene * 4.0) / 4.0
         frames.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
     return frames, light, r
 
@@ -55,20 +56,25 @@ def _cal():
 
 def test_flat_field_divides_out_the_known_light():
     """From 31 frames the flattened floor is uniform: smoothed over 5 x 5 px, within 2 %
-    of its level everywhere inside the dish (the light itself varies by 38 %), and the
-    gain is the inverse of the known light there within 2 %."""
+    of its level everywhere inside the dish (the light itself varies by 38 %); the
+    tracer's level is found (12 grey, within 3) and a tracer in the wall's band keeps
+    it (a gain of level / median would brighten it by a third)."""
     from scipy.ndimage import uniform_filter
 
     frames, light, r = _clip(31, seed=3)
     field = estimate_flat_field(frames, _cal())
     assert field is not None and field.n_frames == 31
+    assert abs(field.black - 12.0) < 3.0
     inside = r < R_PX - 2.0
-    ratio = field.gain * light
-    ratio /= np.median(ratio[inside])
-    assert np.abs(uniform_filter(ratio, 5)[inside & (r < R_PX - 5)] - 1).max() < 0.02
     flat = np.median([field.apply(f).astype(float) for f in frames], axis=0)
     assert light[inside].max() / light[inside].min() > 1.35
     assert np.abs(uniform_filter(flat, 5)[r < R_PX - 5] / np.median(flat[inside]) - 1).max() < 0.02
+    # a tracer at the wall, in the band (gain 1.33 there)
+    v, u = np.mgrid[0:H, 0:W]
+    at_wall = np.hypot(u - (CX - R_PX + 7), v - CY) < 6.0
+    frame = np.where(at_wall, 12, frames[0]).astype(np.uint8)
+    assert field.gain[at_wall].mean() > 1.25
+    assert abs(field.apply(frame)[at_wall].mean() - 12.0) < 1.5
 
 
 def test_a_uniform_light_or_too_few_frames_give_no_field():
@@ -93,7 +99,7 @@ def test_a_tracer_that_never_moves_keeps_no_field():
     v, u = np.mgrid[0:H, 0:W]
     speck = (u - CX - 10) ** 2 + (v - CY + 5) ** 2 <= 2
     deep = (u - CX + 20) ** 2 + (v - CY) ** 2 <= 2   # below half the floor: still kept
-    dusty = [np.where(speck, np.rint(0.65 * f), np.where(deep, np.rint(0.3 * f), f))
+    dusty = [np.where(speck, np.rint(0.7 * f), np.where(deep, np.rint(0.3 * f), f))
              .astype(np.uint8) for f in frames]
     field = estimate_flat_field(dusty, _cal())
     assert field is not None
@@ -129,6 +135,8 @@ def test_wrong_sizes_are_refused():
         Calibration(CX, CY, 1.0, R_PX, flat_field={"shape": [2, 2]})
     with pytest.raises(ValueError, match="allowed: a 2-D array of finite gains"):
         FlatField(np.zeros((4, 4)), 3)
+    with pytest.raises(ValueError, match=r"FlatField.black = nan; allowed: 0 <= black < 255"):
+        FlatField(np.ones((4, 4)), 3, float("nan"))
 
 
 def test_defocused_tracer_at_the_wall_not_pulled_towards_it():

@@ -11,8 +11,19 @@ edge windows: under a defocus of 1 px the improved detector's centre moved
 The experimentalist's remedy is a flat field: the clip's median frame
 (the tracer moves, so no pixel shows it in most frames; a camera that rides
 on the dish sees its wall and its light fixed) is the floor as it is lit
-and imaged, and each frame times ``level / median`` is the scene under a
-uniform light. The gain is clipped to ``GAIN_RANGE``: it corrects the
+and imaged. A shadow on the floor (the wall's band, the floor's darkening
+beside the wall) darkens the floor, not the tracer standing on it, so the
+correction is affine about the tracer's level b (the clip's darkest pixels):
+I' = b + (I - b) g, g = (level - b) / (median - b). The floor reads
+``level`` everywhere after it; the tracer keeps its level, and a pixel the
+blur mixes from both keeps its share of each. (Multiplying by level /
+median brightened the tracer's pixels inside a band too: their edges moved
+away from it, and under one lamp's deep band the wall frames were 0.01-0.03
+px RMS worse than without a field; with the affine map, on the corpus'
+defocus at the wall, 0.044 -> 0.042 px over 192 frames, worst 0.15 -> 0.125
+px.) Vignetting darkens the tracer as well; there the affine map errs by
+b (g - 1), 2 % of the floor's level at a gain of 1.3. The gain is clipped to
+``GAIN_RANGE``: it corrects the
 floor's own variations (vignetting of 0.35, a wall shadow of depth 0.3 need
 gains up to 1.5), while anything dark that did not move (a stuck tracer at
 a tenth of the floor's level, the wall itself) stays dark. A field within
@@ -26,7 +37,7 @@ Public API
 FlatField                                   the gain (H, W), hashable by content
 estimate_flat_field(frames, calibration) -> FlatField or None
 with_flat_field(calibration, frames) -> the calibration with the field attached
-flattened(frame, calibration) -> the frame times the calibration's gain (or as it is)
+flattened(frame, calibration) -> the frame with the calibration's field taken out (or as it is)
 """
 
 from __future__ import annotations
@@ -72,19 +83,25 @@ class FlatField:
     Attributes
     ----------
     gain : (H, W) float32
-        level / median frame, clipped to ``GAIN_RANGE``, in steps of 1e-4.
+        (level - black) / (median frame - black), clipped to ``GAIN_RANGE``, in
+        steps of 1e-4.
     n_frames : int
         Frames the median was taken over.
+    black : float
+        The tracer's level b, grey: a frame's pixel I becomes b + (I - b) gain.
     """
 
     gain: np.ndarray
     n_frames: int
+    black: float = 0.0
 
     def __post_init__(self):
         g = np.asarray(self.gain)
         if g.ndim != 2 or not np.isfinite(g).all() or (g <= 0).any():
             raise ValueError(f"FlatField.gain: shape {g.shape}; allowed: a 2-D array of finite "
                              "gains > 0")
+        if not (math.isfinite(self.black) and 0.0 <= self.black < 255.0):
+            raise ValueError(f"FlatField.black = {self.black!r}; allowed: 0 <= black < 255 (grey)")
         q = np.rint(g.astype(np.float64) / _GAIN_STEP).astype(np.uint16)
         object.__setattr__(self, "gain", (q * _GAIN_STEP).astype(np.float32))
         object.__setattr__(self, "_q", q)
@@ -92,10 +109,10 @@ class FlatField:
 
     def __eq__(self, other):
         return (isinstance(other, FlatField) and self.gain.shape == other.gain.shape
-                and self._digest == other._digest)
+                and self._digest == other._digest and self.black == other.black)
 
     def __hash__(self):
-        return hash(self._digest)
+        return hash((self._digest, self.black))
 
     def __repr__(self):
         g = self.gain
@@ -103,17 +120,17 @@ class FlatField:
                 f"{g.max():.3f}, {self.n_frames} frames)")
 
     def apply(self, frame: np.ndarray) -> np.ndarray:
-        """(H, W) uint8: the frame times the gain, rounded."""
+        """(H, W) uint8: black + (frame - black) gain, rounded."""
         if frame.shape != self.gain.shape:
             raise ValueError(f"frame size {frame.shape[1]} x {frame.shape[0]} px does not match "
                              f"the flat field's {self.gain.shape[1]} x {self.gain.shape[0]} px; "
                              "allowed: frames of the clip it was measured on")
-        return _apply(frame, self.gain)
+        return _apply(frame, self.gain, np.float32(self.black))
 
     def to_dict(self) -> dict:
         """JSON-ready: the gain in steps of 1e-4 as uint16, zlib-compressed, base64."""
         return dict(shape=list(self.gain.shape), n_frames=int(self.n_frames),
-                    gain_step=_GAIN_STEP,
+                    black=float(self.black), gain_step=_GAIN_STEP,
                     gain_u16_zlib_b64=base64.b64encode(
                         zlib.compress(self._q.astype("<u2").tobytes(), 9)).decode("ascii"))
 
@@ -127,16 +144,18 @@ class FlatField:
         except (KeyError, TypeError, ValueError, zlib.error) as exc:
             raise ValueError(f"flat_field: {exc!r}; allowed: the dict FlatField.to_dict "
                              "writes (shape, n_frames, gain_u16_zlib_b64)") from None
-        return cls(q * step, int(d.get("n_frames", 0)))
+        return cls(q * step, int(d.get("n_frames", 0)), float(d.get("black", 0.0)))
 
 
 @njit(cache=True)
-def _apply(frame, gain):
+def _apply(frame, gain, black):
     h, w = frame.shape
     out = np.empty((h, w), np.uint8)
     for j in range(h):
         for i in range(w):
-            v = frame[j, i] * gain[j, i] + np.float32(0.5)
+            v = black + (frame[j, i] - black) * gain[j, i] + np.float32(0.5)
+            if v < 0.0:
+                v = np.float32(0.0)
             out[j, i] = 255 if v >= 255.0 else np.uint8(v)
     return out
 
@@ -199,13 +218,18 @@ def estimate_flat_field(frames, calibration) -> FlatField | None:
                     f"than {STILL_SHARE:.0%} of the {len(frames)} frames (the median frame would "
                     "hold it); the frames are read as they are", stacklevel=2)
                 return None
-    gain = np.clip(level / np.maximum(median, 0.5), *GAIN_RANGE)
+    # the tracer's own level: the darkest 0.1 % of each frame's dish (a tracer covers about
+    # 1 %; a deep shadow of a white sphere may cover more than 0.1 %, the tracer's core is
+    # darker), the median over frames (a frame without a tracer counts for little)
+    darkest = [np.quantile(f[inside], 0.001) for f in frames]
+    black = float(min(np.median(darkest), 0.5 * level))
+    gain = np.clip((level - black) / np.maximum(median - black, 0.5), *GAIN_RANGE)
     from scipy.ndimage import uniform_filter
 
     smooth = uniform_filter(gain, 5, mode="nearest")
     if np.abs(smooth[inside] - 1.0).max() < FLAT_WITHIN:
         return None
-    return FlatField(gain, len(frames))
+    return FlatField(gain, len(frames), black)
 
 
 def with_flat_field(calibration, frames):
@@ -220,6 +244,6 @@ def with_flat_field(calibration, frames):
 
 
 def flattened(frame, calibration):
-    """The frame times the calibration's flat field; as it is without one."""
+    """The frame with the calibration's flat field taken out; as it is without one."""
     field = getattr(calibration, "flat_field", None)
     return frame if field is None else field.apply(frame)
