@@ -1,4 +1,4 @@
-"""The clip's flat field: what the floor looks like without the tracer, divided out.
+"""The clip's flat field: what the floor looks like without the tracer, taken out.
 
 Everything in a camera's view that does not move with the spheres shapes
 the floor's level the tracer's edges are read against: vignetting, the
@@ -22,11 +22,10 @@ away from it, and under one lamp's deep band the wall frames were 0.01-0.03
 px RMS worse than without a field; with the affine map, on the corpus'
 defocus at the wall, 0.044 -> 0.042 px over 192 frames, worst 0.15 -> 0.125
 px.) Vignetting darkens the tracer as well; there the affine map errs by
-b (g - 1), 2 % of the floor's level at a gain of 1.3. The gain is clipped to
-``GAIN_RANGE``: it corrects the
-floor's own variations (vignetting of 0.35, a wall shadow of depth 0.3 need
-gains up to 1.5), while anything dark that did not move (a stuck tracer at
-a tenth of the floor's level, the wall itself) stays dark. A field within
+b (g - 1), 2 % of the floor's level at a gain of 1.3. The gain is clipped
+to ``GAIN_RANGE``: it corrects the floor's own variations (vignetting of
+0.35, a wall shadow of depth 0.3 need gains up to 1.5), while anything dark
+that did not move (the wall itself) stays dark. A field within
 ``FLAT_WITHIN`` of uniform everywhere in the dish is not kept: frames whose
 light is already uniform (our own renderer's) are read as they are; nor is
 one of a clip in which something dark the tracer's size sits still (a stuck
