@@ -80,8 +80,9 @@ class Calibration:
         (``vision.detectors.shadow.ShadowModel``); None: not measured.
     flat_field : FlatField or None
         The clip's flat field (``vision.detectors.flatfield``): the improved
-        detector multiplies each frame by its gain before reading it; None:
-        frames read as they are. Saved with the calibration (compressed).
+        detector takes it out of each frame (black + (I - black) gain) before
+        reading it; None: frames read as they are. Saved with the calibration
+        (compressed).
     """
 
     cx: float

@@ -37,7 +37,9 @@ short lines through the tracer, about 1,000 px), all of them used:
    read from is divided by the shadow's factor there (``_val``). Before any
    of this, a calibration's flat field (``flatfield``: the clip's median
    frame, what does not move with the spheres: vignetting, the wall's band,
-   the floor darkening beside the wall) is divided out of the frame.
+   the floor darkening beside the wall) is taken out of the frame, affinely
+   about the tracer's level (a shadow on the floor does not darken the
+   tracer).
 3. A refined candidate must be black (half of its central disc below a
    quarter of the floor's level, ``TRACER_DARKNESS``): a round shadow is not.
    If the black pixels about it are centred elsewhere, or the floor just
