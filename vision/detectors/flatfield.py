@@ -51,13 +51,13 @@ import zlib
 import numpy as np
 from numba import njit
 
-from .common import interior
+from .common import inside_interior, interior
 
 __all__ = ["FlatField", "estimate_flat_field", "with_flat_field", "flattened",
            "GAIN_RANGE", "FLAT_WITHIN", "MIN_FRAMES", "STILL_SHARE"]
 
-#: The gain's limits: the floor's own variations pass; a stationary dark object does not
-#: become floor (0.06 x 1.7 is still a fifth of the floor's level).
+#: The gain's limits: the floor's own variations pass (vignetting, a wall's band of depth
+#: 0.3); the wall beyond the rim, far darker than the floor, stays dark.
 GAIN_RANGE = (0.6, 1.7)
 #: A field whose gain, smoothed over 5 x 5 px, is within this of 1 over the whole dish
 #: interior is not kept.
@@ -77,7 +77,7 @@ _GAIN_STEP = 1e-4
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class FlatField:
-    """The gain each pixel of a frame is multiplied by.
+    """The clip's flat field: a frame's pixel I becomes black + (I - black) gain.
 
     Attributes
     ----------
@@ -185,10 +185,8 @@ def estimate_flat_field(frames, calibration) -> FlatField | None:
             raise ValueError(f"frames for the flat field: {f.dtype} {f.shape}; allowed: uint8 "
                              f"frames of one size ({shape})")
     median = np.median(np.stack(frames), axis=0).astype(np.float64)
-    cx, cy, m11, m12, m22 = interior(calibration, 2.0)
     v, u = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
-    dx, dy = u - cx, v - cy
-    inside = m11 * dx * dx + 2 * m12 * dx * dy + m22 * dy * dy <= 1.0
+    inside = inside_interior(u, v, *interior(calibration, 2.0))
     if inside.sum() < 100:
         return None
     level = float(np.median(median[inside]))

@@ -47,7 +47,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .common import FOUND, interior, tracer_form
+from .common import FOUND, inside_interior, interior, tracer_form
 from .flatfield import flattened
 
 __all__ = ["ShadowModel", "estimate_shadow", "shadow_params", "shadow_factor",
@@ -257,8 +257,7 @@ def estimate_shadow(frames, calibration, max_frames: int = 40) -> ShadowModel | 
         ok = (rho >= _RHO_MIN) & (np.hypot(ddx, ddy) <= reach)
         fl = floor[j0:j1 + 1, i0:i1 + 1]
         # the floor only (the wall's band, static, is in the median frame too: divided out)
-        ex, ey = uu - cx, vv - cy
-        ok &= (fl > 20.0) & (m11 * ex * ex + 2 * m12 * ex * ey + m22 * ey * ey <= 1.0)
+        ok &= (fl > 20.0) & inside_interior(uu, vv, cx, cy, m11, m12, m22)
         ratio = np.asarray(stack[k, j0:j1 + 1, i0:i1 + 1], float) / np.maximum(fl, 1.0)
         pts.append(np.column_stack([uu[ok], vv[ok], np.full(ok.sum(), x), np.full(ok.sum(), y),
                                     rho[ok]]))
